@@ -1,0 +1,57 @@
+"""One error type for bad user input, and a guard that turns it into one line.
+
+Commands never show a traceback for bad input: they print
+``<command>: <file>: <what is wrong>`` on stderr and exit non-zero, after
+everything already computed has been written.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+
+
+class InputError(Exception):
+    """A file or argument the user gave is unusable; the message names it."""
+
+    def __init__(self, source: object, problem: str):
+        self.source = str(source)
+        self.problem = problem
+        super().__init__(f"{self.source}: {problem}")
+
+
+EXIT_INPUT_ERROR = 2
+EXIT_INTERRUPTED = 130
+
+
+def report(command: str, error: BaseException) -> None:
+    """Print one line for ``error`` on stderr, prefixed by the command name."""
+    text = str(error).splitlines()[0] if str(error) else type(error).__name__
+    print(f"{command}: {text}", file=sys.stderr, flush=True)
+
+
+def cli_guard(command: str) -> Callable[[Callable[..., int]], Callable[..., int]]:
+    """Wrap a ``main`` so InputError, OSError and Ctrl-C end in one line, not a traceback."""
+
+    def wrap(main: Callable[..., int]) -> Callable[..., int]:
+        @functools.wraps(main)
+        def guarded(*args, **kwargs) -> int:
+            try:
+                return main(*args, **kwargs)
+            except InputError as exc:
+                report(command, exc)
+                return EXIT_INPUT_ERROR
+            except OSError as exc:
+                name = getattr(exc, "filename", None)
+                report(command, f"{name}: {exc.strerror}" if name else exc)
+                return EXIT_INPUT_ERROR
+            except KeyboardInterrupt:
+                report(command, "interrupted")
+                return EXIT_INTERRUPTED
+            except BrokenPipeError:
+                return 0
+
+        return guarded
+
+    return wrap
