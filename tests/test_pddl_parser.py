@@ -1,0 +1,111 @@
+"""Parser: the supported PDDL 2.1 fragment, positioned errors, refused features."""
+
+from __future__ import annotations
+
+import pytest
+
+from planner.pddl import PDDLError, ast, load, parse_domain, parse_problem
+
+SOCIAL = """
+(define (domain social)
+ (:requirements :typing :durative-actions :duration-inequalities :numeric-fluents
+                :negative-preconditions :equality :conditional-effects)
+ (:types child robot - agent  toy)
+ (:constants c1 c2 - child)
+ (:predicates (busy) (happy ?c - child) (near ?a - (either robot child) ?t - toy))
+ (:functions (pleasure ?c - child) (clock))
+ (:durative-action comfort
+  :parameters (?c - child)
+  :duration (and (>= ?duration 1) (<= ?duration 30))
+  :condition (and (at start (not (busy))) (over all (< (pleasure ?c) 1))
+                  (at end (not (= ?c c2))))
+  :effect (and (at start (busy)) (at end (not (busy)))
+               (at end (increase (pleasure ?c) (* ?duration 0.01)))
+               (at end (when (> (pleasure ?c) 0.5) (happy ?c)))
+               (at end (forall (?t - toy) (not (near ?c ?t))))
+               (at start (decrease clock 1))))
+ (:action cheer :parameters (?c - child) :precondition (and (happy ?c) (>= (pleasure ?c) 0))
+  :effect (and (assign (pleasure ?c) 1) (scale-up (clock) 2))))
+"""
+
+PROBLEM = """
+(define (problem p) (:domain social)
+ (:objects kenny - robot t1 t2 - toy)
+ (:init (near kenny t1) (= (pleasure c1) -0.5) (= (pleasure c2) 0.25) (= (clock) 0))
+ (:goal (and (happy c1) (>= (pleasure c1) 0.2)))
+ (:metric minimize (total-time)))
+"""
+
+
+def test_social_domain_roundtrip():
+    d = parse_domain(SOCIAL, "social.pddl")
+    assert d.name == "social"
+    assert d.types["child"] == ("agent",) and d.types["agent"] == ("object",)
+    assert [c.name for c in d.constants] == ["c1", "c2"]
+    assert d.predicates["near"][0].types == ("robot", "child")
+    comfort = d.action("comfort")
+    assert isinstance(comfort, ast.DurativeAction)
+    assert [c.op for c in comfort.duration] == [">=", "<="]
+    whens = [e.when for e in comfort.effects]
+    assert whens == ["start", "end", "end", "end", "end", "start"]
+    inc = comfort.effects[2].effect
+    assert inc == ast.NumericEffect("increase", ast.FluentRef("pleasure", ("?c",)),
+                                    ast.BinaryOp("*", ast.DurationVar(), ast.Number(0.01)))
+    assert isinstance(comfort.effects[3].effect, ast.WhenEffect)
+    assert isinstance(comfort.effects[4].effect, ast.ForallEffect)
+    assert comfort.effects[5].effect.fluent == ast.FluentRef("clock")
+    conds = comfort.condition.parts
+    assert [c.when for c in conds] == ["start", "all", "end"]
+    assert conds[2].condition == ast.Not(ast.Atom("=", ("?c", "c2")))
+    cheer = d.action("cheer")
+    assert isinstance(cheer, ast.Action) and cheer.effects[1].op == "scale-up"
+    p = parse_problem(PROBLEM, "p.pddl", d)
+    assert p.init_fluents[ast.FluentRef("pleasure", ("c1",))] == -0.5
+    assert p.metric == ast.Metric("minimize", ast.TotalTime())
+    assert p.goal.parts[1] == ast.Comparison(">=", ast.FluentRef("pleasure", ("c1",)), ast.Number(0.2))
+
+
+@pytest.mark.parametrize("bad, where, words", [
+    ("(:predicates (busy) (busy2", (7, 1), "never closed"),
+    ("(:predicates (busy) (happy ?c - child))(:action a :parameters (?x) :precondition (sad ?x))", (7, 82), "unknown predicate 'sad'"),
+    ("(:predicates (busy))(:action a :parameters () :precondition (or (busy) (busy)))", (7, 61), "disjunctive"),
+    ("(:predicates (busy))(:action a :parameters () :precondition (busy ?y))", (7, 67), "undeclared variable '?y'"),
+    ("(:predicates (p ?x))(:action a :parameters (?x) :precondition (p ?x ?x))", (7, 63), "takes 1 arguments"),
+    ("(:predicates (p ?x - kid))", (1, 1), "unknown type 'kid'"),
+    ("(:derived (p) (q))", (7, 1), "derived"),
+])
+def test_errors_carry_line_and_column(bad, where, words):
+    text = "(define (domain d)\n (:requirements :strips :typing)\n (:types child)\n\n\n\n" + bad + ")"
+    with pytest.raises(PDDLError) as e:
+        parse_domain(text, "bad.pddl")
+    assert (e.value.line, e.value.column) == where, str(e.value)
+    assert words in str(e.value)
+    assert str(e.value).startswith(f"bad.pddl:{where[0]}:{where[1]}: ")
+
+
+@pytest.mark.parametrize("req", [":timed-initial-literals", ":derived-predicates", ":continuous-effects", ":frobnicate"])
+def test_unsupported_requirements_are_refused_by_name(req):
+    with pytest.raises(PDDLError, match=req):
+        parse_domain(f"(define (domain d) (:requirements {req}))", "d.pddl")
+
+
+def test_problem_errors():
+    d = parse_domain(SOCIAL, "social.pddl")
+    with pytest.raises(PDDLError, match="unknown object or constant 'toy9'"):
+        parse_problem(PROBLEM.replace("(near kenny t1)", "(near kenny toy9)"), "p.pddl", d)
+    with pytest.raises(PDDLError, match="timed initial literals"):
+        parse_problem(PROBLEM.replace("(near kenny t1)", "(at 10 (busy))"), "p.pddl", d)
+    with pytest.raises(PDDLError, match="not 'social'"):
+        parse_problem(PROBLEM.replace("(:domain social)", "(:domain other)"), "p.pddl", d)
+    with pytest.raises(PDDLError, match="p.pddl:4:82: expected a number"):
+        parse_problem(PROBLEM.replace("(= (clock) 0)", "(= (clock) zero)"), "p.pddl", d)
+
+
+def test_all_ipc2002_files_parse(pddl_bench_root):
+    folders = sorted((pddl_bench_root / "ipc-2002").glob("*/"))
+    assert len(folders) == 6
+    for folder in folders:
+        for i in (1, 20):
+            d, p = load(folder / "domain.pddl", folder / "instances" / f"instance-{i}.pddl")
+            assert d.actions and p.goal and p.objects
+            assert all(isinstance(a, ast.DurativeAction) for a in d.actions)
