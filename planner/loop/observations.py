@@ -1,0 +1,78 @@
+"""What the loop is told about the world: observations of fluents, and sensor status.
+
+The loop knows no audio. A speech recogniser, a face tracker or a pose sensor
+all speak to it the same way: an :class:`Observation` says "at time ``t`` the
+fluent ``fluent`` of object ``child`` looked like ``value``, and I am this sure
+(``confidence`` in [0, 1])". A :class:`Sensor` is polled once per tick of the
+loop's clock and returns what it saw up to that time.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One estimate of a numeric fluent, e.g. ``(arousal c1)`` = -0.4 with confidence 0.6.
+
+    ``detail`` carries sensor-specific facts (an utterance's span and p_high)
+    that the loop logs but never interprets.
+    """
+
+    t: float
+    child: str
+    fluent: str
+    value: float
+    confidence: float
+    detail: Mapping[str, object] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.t) and math.isfinite(self.value)):
+            raise ValueError(f"observation needs finite t and value, got {self.t}, {self.value}")
+        if not 0.0 <= self.confidence <= 1.0:
+            raise ValueError(f"confidence must lie in [0, 1], got {self.confidence}")
+
+    @property
+    def args(self) -> tuple[str, ...]:
+        """The fluent's arguments (the architecture's ``Observation(t, fluent, args, ...)`` view)."""
+        return (self.child,)
+
+    @property
+    def key(self) -> tuple[str, ...]:
+        """The fluent as the loop's state indexes it: ``("arousal", "c1")``."""
+        return (self.fluent, self.child)
+
+
+@dataclass(frozen=True)
+class StreamLost:
+    """A sensor stopped delivering: its file ended early or turned out corrupt."""
+
+    t: float
+    child: str
+    reason: str
+
+
+@dataclass(frozen=True)
+class StreamEnded:
+    """A sensor's recording ended normally (nothing more will come from it)."""
+
+    t: float
+    child: str
+
+
+SensorItem = Observation | StreamLost | StreamEnded
+
+
+class Sensor(Protocol):
+    """Anything the loop can poll: returns what it perceived up to loop time ``t``."""
+
+    child: str
+
+    def poll(self, t: float) -> list[SensorItem]: ...
+
+    @property
+    def done(self) -> bool: ...

@@ -1,0 +1,53 @@
+"""Ask the model for a new plan from the current state, and what to do when there is none.
+
+A new plan starts from the believed state at the current time, with the
+actions still running handed to the planner (their end effects are still to
+come). If the planner finds nothing, the robot does something safe: the first
+applicable safe social action the model offers, or it waits; either way it
+tries again later.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from planner.loop.model import Model, NoPlan, Step, WorldState
+
+
+@dataclass
+class ReplanResult:
+    """``kind``: ``plan`` (a real plan), ``fallback`` (one safe action) or ``wait``."""
+
+    kind: str
+    steps: list[Step]
+    compute_s: float
+    no_plan_reason: str | None = None
+    retry_at: float | None = None
+
+
+class Replanner:
+    """Calls the model's planner and applies the no-plan policy."""
+
+    def __init__(self, model: Model, retry: float = 5.0):
+        self.model = model
+        self.retry = retry
+
+    def replan(self, state: WorldState, running: Sequence[Step], goal: object,
+               now: float) -> ReplanResult:
+        started = time.perf_counter()
+        try:
+            steps = self.model.plan(state.copy(), list(running), goal, now)
+            if not steps and not self.model.goal_reached(state, goal) and not running:
+                raise NoPlan("empty", "the planner returned no steps")
+            steps = [s if s.start >= now else s.shifted(now - s.start) for s in steps]
+            return ReplanResult("plan", steps, time.perf_counter() - started)
+        except NoPlan as exc:
+            reason = exc.reason
+        busy_until = max((r.end for r in running), default=now)
+        for step in self.model.safe_steps(state, max(now, busy_until)):
+            return ReplanResult("fallback", [step], time.perf_counter() - started,
+                                no_plan_reason=reason, retry_at=step.end)
+        return ReplanResult("wait", [], time.perf_counter() - started,
+                            no_plan_reason=reason, retry_at=max(now, busy_until) + self.retry)

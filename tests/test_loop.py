@@ -1,0 +1,310 @@
+"""The execution loop on a toy model: dispatch, triggers, faults, determinism."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from planner.loop import (
+    EventLog,
+    FailureSpec,
+    Loop,
+    LoopConfig,
+    NoPlan,
+    Observation,
+    SimClock,
+    Step,
+    StreamLost,
+    WallClock,
+    WorldState,
+    read_events,
+    simulate,
+)
+from planner.loop.model import END, OVER_ALL, START
+
+EPS = 0.001
+
+
+class ToyModel:
+    """Sort ``toys``; work needs every child's arousal >= 0 throughout; cheer raises arousal."""
+
+    def __init__(self, toys=("t1", "t2", "t3"), arousal=None, work=10.0, cheer=10.0):
+        self.toys = tuple(toys)
+        self.arousal = dict(arousal or {"c1": 0.4, "c2": 0.8})
+        self.work, self.cheer = work, cheer
+        self.unsolvable = 0          # how many plan() calls to refuse
+        self.calls = 0
+
+    def initial_state(self):
+        atoms = {("not_busy",)} | {("todo", t) for t in self.toys}
+        fluents = {}
+        for c, a in self.arousal.items():
+            fluents[("arousal", c)] = a
+            fluents[("pleasure", c)] = 0.5
+        return WorldState(atoms, fluents)
+
+    def goal(self):
+        return frozenset(self.toys)
+
+    def children(self):
+        return sorted(self.arousal)
+
+    def check(self, state, step, when):
+        if step.name == "work":
+            if when == START:
+                if ("not_busy",) not in state.atoms:
+                    return "(not_busy)"
+                if ("todo", step.args[0]) not in state.atoms:
+                    return f"(todo {step.args[0]})"
+            if when in (START, OVER_ALL):
+                for c in self.children():
+                    if state.fluents[("arousal", c)] < 0:
+                        return f"(>= (arousal {c}) 0)"
+        elif step.name == "cheer" and when == START and ("not_busy",) not in state.atoms:
+            return "(not_busy)"
+        return None
+
+    def apply(self, state, step, when):
+        if when == START:
+            state.atoms.discard(("not_busy",))
+            return
+        state.atoms.add(("not_busy",))
+        if step.name == "work":
+            state.atoms.discard(("todo", step.args[0]))
+            state.atoms.add(("done", step.args[0]))
+            for c in self.children():
+                state.fluents[("pleasure", c)] -= 0.05
+        else:
+            key = ("arousal", step.args[0])
+            state.fluents[key] = min(1.0, state.fluents[key] + 0.5)
+
+    def goal_reached(self, state, goal):
+        return all(("done", t) in state.atoms for t in goal)
+
+    def plan(self, state, running, goal, now):
+        self.calls += 1
+        if self.unsolvable > 0:
+            self.unsolvable -= 1
+            raise NoPlan("unsolvable", "told to fail")
+        t = now
+        for r in sorted(running, key=lambda s: s.end):
+            self.apply(state, r, END)
+            t = max(t, r.end + EPS)
+        steps = []
+        arousal = {c: state.fluents[("arousal", c)] for c in self.children()}
+        for c in self.children():
+            while arousal[c] < 0:
+                steps.append(Step(t, "cheer", (c,), self.cheer))
+                t += self.cheer + EPS
+                arousal[c] += 0.5
+        for toy in sorted(goal):
+            if ("done", toy) not in state.atoms:
+                steps.append(Step(t, "work", (toy,), self.work))
+                t += self.work + EPS
+        return steps
+
+    def safe_steps(self, state, now):
+        if ("not_busy",) not in state.atoms:
+            return []
+        child = min(self.children(), key=lambda c: state.fluents[("arousal", c)])
+        return [Step(now, "cheer", (child,), self.cheer)]
+
+
+class ScriptedSensor:
+    """Delivers prepared items when the loop's clock reaches their time; ends at ``end``."""
+
+    def __init__(self, child, items, end):
+        self.child = child
+        self.items = sorted(items, key=lambda i: i.t)
+        self.end = end
+        self.polled = 0
+        self.raise_at = None
+
+    @property
+    def done(self):
+        return self.polled >= 1 and self._t >= self.end
+
+    _t = -1.0
+
+    def poll(self, t):
+        self.polled += 1
+        self._t = t
+        if self.raise_at is not None and t >= self.raise_at:
+            raise KeyboardInterrupt
+        out = []
+        while self.items and self.items[0].t <= t + 1e-9:
+            out.append(self.items.pop(0))
+        return out
+
+
+def obs(t, child, value, confidence=0.9):
+    return Observation(t, child, "arousal", value, confidence)
+
+
+def lost(t, child):
+    return StreamLost(t, child, "file ended early")
+
+
+def run(model, sensors=(), failures=(), path=None, **config):
+    log = EventLog(path)
+    loop = Loop(model, SimClock(), log, sensors, LoopConfig(**config),
+                [FailureSpec.parse(f) for f in failures])
+    summary = loop.run()
+    log.close()
+    return loop, log, summary
+
+
+def types(log, *wanted):
+    return [e for e in log.events if e["type"] in wanted]
+
+
+def test_plan_is_dispatched_in_order_and_completes():
+    loop, log, summary = run(ToyModel())
+    dispatched = [e["action"] for e in types(log, "dispatch")]
+    assert dispatched == ["(work t1)", "(work t2)", "(work t3)"]
+    assert summary["completed"] and summary["completion_time"] == pytest.approx(30.002)
+    assert summary["replans"] == {"initial": 1} and summary["replan_count"] == 0
+    assert log.events[-1]["type"] == "summary"
+
+
+def test_low_arousal_observations_lead_to_cheering_before_the_task_goes_on():
+    sensor = ScriptedSensor("c1", [obs(12.0, "c1", -0.9), obs(13.0, "c1", -0.9)], end=20.0)
+    loop, log, summary = run(ToyModel(), [sensor])
+    replans = types(log, "replan")
+    assert [r["reason"] for r in replans][1] in ("arousal_deviation", "conditions")
+    after = [e["action"] for e in types(log, "dispatch") if e["t"] >= 12.0]
+    assert after[0] == "(cheer c1)" and "(work t3)" in after
+    assert summary["completed"]
+    # the running work action's invariant broke, so it was aborted and redone later
+    assert types(log, "action_aborted") or types(log, "prediction_error")
+
+
+def test_one_unsure_utterance_does_not_flip_the_plan():
+    sensor = ScriptedSensor("c1", [obs(5.0, "c1", -1.0, confidence=0.2)], end=6.0)
+    loop, log, summary = run(ToyModel(), [sensor])
+    assert summary["replan_count"] == 0
+    belief = types(log, "observation")[0]["belief"]
+    assert belief == pytest.approx(0.4 + 0.2 * (-1.4))
+
+
+def test_deviation_threshold_triggers_a_replan_even_when_conditions_still_hold():
+    sensor = ScriptedSensor("c2", [obs(5.0, "c2", 0.1, confidence=1.0)], end=6.0)
+    loop, log, summary = run(ToyModel(), [sensor], threshold=0.3)
+    assert summary["replans"].get("arousal_deviation") == 1
+    error = types(log, "prediction_error")[0]
+    assert error["child"] == "c2" and error["error"] == pytest.approx(0.7)
+
+
+def test_injected_failure_replans_and_redoes_the_action():
+    loop, log, summary = run(ToyModel(), failures=["work@15"])
+    failed = types(log, "action_failed")
+    assert len(failed) == 1 and failed[0]["action"] == "(work t2)" and failed[0]["t"] == 15.0
+    assert summary["replans"]["action_failed"] == 1 and summary["failed"] == 1
+    works = [e["action"] for e in types(log, "dispatch")]
+    assert works.count("(work t2)") == 2
+    assert summary["completed"] and summary["completion_time"] > 35.0
+
+
+def test_no_plan_takes_a_safe_action_then_retries():
+    model = ToyModel()
+    model.unsolvable = 1
+    loop, log, summary = run(model)
+    no_plan = types(log, "no_plan")
+    assert no_plan and no_plan[0]["then"] == "fallback" and no_plan[0]["why"] == "unsolvable"
+    assert types(log, "dispatch")[0]["action"].startswith("(cheer")
+    assert summary["replans"]["retry"] == 1 and summary["completed"]
+
+
+def test_no_plan_and_no_safe_action_waits_and_retries():
+    model = ToyModel()
+    model.unsolvable = 2
+    model.safe_steps = lambda state, now: []
+    loop, log, summary = run(model, retry=4.0)
+    waits = [e for e in types(log, "no_plan") if e["then"] == "wait"]
+    assert len(waits) == 2 and waits[1]["t"] == 4.0
+    assert summary["replans"]["retry"] == 2 and summary["completed"]
+    assert types(log, "dispatch")[0]["t"] == 8.0
+
+
+def test_goal_change_replans():
+    model = ToyModel(toys=("t1", "t2", "t3", "t4"))
+    log = EventLog()
+    loop = Loop(model, SimClock(), log)
+    loop.goal = frozenset({"t1", "t2"})
+    loop.change_goal(frozenset({"t1", "t2", "t4"}), at=5.0)
+    summary = loop.run()
+    assert summary["replans"]["goal_changed"] == 1
+    done = [e["action"] for e in types(log, "action_end")]
+    assert "(work t4)" in done and "(work t3)" not in done
+
+
+def test_stream_lost_keeps_the_last_estimate_and_decays_its_confidence():
+    sensor = ScriptedSensor("c1", [obs(1.0, "c1", 0.3, 0.8), lost(2.0, "c1")], end=2.0)
+    loop, log, summary = run(ToyModel(work=60.0), [sensor], half_life=20.0)
+    assert types(log, "stream_lost")[0]["child"] == "c1"
+    stale = types(log, "estimate_stale")
+    assert stale and stale[0]["child"] == "c1" and stale[0]["t"] > 30.0
+    assert summary["children"]["c1"]["lost"] and summary["completed"]
+
+
+def test_interrupt_keeps_the_log_complete_and_returns_a_summary(tmp_path):
+    sensor = ScriptedSensor("c1", [obs(1.0, "c1", 0.5)], end=100.0)
+    sensor.raise_at = 7.0
+    path = tmp_path / "events.jsonl"
+    loop, log, summary = run(ToyModel(), [sensor], path=path)
+    events = read_events(path)
+    assert [e["type"] for e in events][-2:] == ["interrupted", "summary"]
+    assert summary["interrupted"] and not summary["completed"]
+    assert any(e["type"] == "observation" for e in events)
+    assert len(path.read_text().splitlines()) == len(events)
+
+
+def test_same_inputs_give_the_same_log_bytes(tmp_path):
+    texts = []
+    for name in ("a", "b"):
+        sensor = ScriptedSensor("c1", [obs(3.0, "c1", -0.8), obs(4.0, "c1", -0.6)], end=9.0)
+        run(ToyModel(), [sensor], failures=["work@25"], path=tmp_path / f"{name}.jsonl")
+        texts.append((tmp_path / f"{name}.jsonl").read_bytes())
+    assert texts[0] == texts[1] and len(texts[0]) > 500
+    for line in texts[0].decode().splitlines():
+        event = json.loads(line)
+        assert "t" in event and "type" in event
+
+
+def test_simulate_reports_the_first_broken_condition():
+    model = ToyModel()
+    state = model.initial_state()
+    state.fluents[("arousal", "c2")] = -0.2
+    steps = model.plan(model.initial_state(), [], model.goal(), 0.0)
+    pred = simulate(model, state, [], steps, 0.0)
+    assert pred.failure is not None and pred.failure.step.label == "(work t1)"
+    assert pred.failure.condition == "(>= (arousal c2) 0)"
+    ok = simulate(model, model.initial_state(), [], steps, 0.0)
+    assert ok.failure is None and ok.at(("pleasure", "c1"), 100.0) == pytest.approx(0.35)
+
+
+def test_failure_spec_parsing():
+    spec = FailureSpec.parse("(Tidy kenny  toy1 box1 box1_wp)@240.5")
+    assert spec.pattern == "(tidy kenny toy1 box1 box1_wp)" and spec.t == 240.5
+    for bad in ("tidy", "@3", "tidy@soon", "tidy@-1"):
+        with pytest.raises(ValueError):
+            FailureSpec.parse(bad)
+
+
+def test_observation_validation():
+    with pytest.raises(ValueError):
+        Observation(1.0, "c1", "arousal", 0.5, 1.5)
+    with pytest.raises(ValueError):
+        Observation(float("nan"), "c1", "arousal", 0.5, 0.5)
+    assert Observation(1.0, "c1", "arousal", 0.5, 0.5).args == ("c1",)
+
+
+def test_wall_clock_paces_the_loop():
+    log = EventLog()
+    loop = Loop(ToyModel(work=1.0), WallClock(speed=20.0), log)
+    import time
+    start = time.monotonic()
+    summary = loop.run()
+    elapsed = time.monotonic() - start
+    assert summary["completed"] and 0.1 <= elapsed < 2.0
