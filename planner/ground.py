@@ -1,0 +1,326 @@
+"""Lifted domain + problem -> ground Task.
+
+Static predicates and static functions (never changed by any effect) are folded
+away while enumerating parameters, so actions whose static conditions fail (or
+whose static fluents are undefined) never exist. A delete-relaxed reachability
+pass then drops actions that can never start from the initial state.
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import product
+
+from .pddl import ast
+from .task import Condition, Effect, GroundAction, Snap, Task, holds
+
+_FALSE = object()  # a condition that can never hold
+
+
+class GroundingError(ValueError):
+    """The lifted task uses something the ground planner cannot represent."""
+
+
+class _Grounder:
+    def __init__(self, domain: ast.Domain, problem: ast.Problem, init_atoms=None):
+        self.domain, self.problem = domain, problem
+        self.objects: dict[str, list[str]] = {t: [] for t in domain.types}
+        for obj in list(domain.constants) + list(problem.objects):
+            for t in obj.types:
+                for anc in self._ancestors(t):
+                    if obj.name not in self.objects.setdefault(anc, []):
+                        self.objects[anc].append(obj.name)
+        self.fluent_preds: set[str] = set()
+        self.fluent_funcs: set[str] = set()
+        for a in domain.actions:
+            self._scan_effects(a.effects)
+        atoms = problem.init_atoms if init_atoms is None else init_atoms
+        self.init_set = {(a.predicate, *a.args) for a in atoms}
+        self.init_values = {(f.name, *f.args): v for f, v in problem.init_fluents.items()}
+        self.atom_ids: dict[tuple[str, ...], int] = {}
+        self.fluent_ids: dict[tuple[str, ...], int] = {}
+
+    def _ancestors(self, t: str) -> list[str]:
+        out, todo = [], [t]
+        while todo:
+            x = todo.pop()
+            if x not in out:
+                out.append(x)
+                todo += list(self.domain.types.get(x, ("object",) if x != "object" else ()))
+        return out
+
+    def _scan_effects(self, effects) -> None:
+        for e in effects:
+            if isinstance(e, ast.AtomEffect):
+                self.fluent_preds.add(e.atom.predicate)
+            elif isinstance(e, ast.NumericEffect):
+                self.fluent_funcs.add(e.fluent.name)
+            elif isinstance(e, ast.TimedEffect):
+                self._scan_effects([e.effect])
+            else:
+                self._scan_effects(e.effects)
+
+    # ids
+    def atom_id(self, key: tuple[str, ...]) -> int:
+        if key not in self.atom_ids:
+            self.atom_ids[key] = len(self.atom_ids)
+        return self.atom_ids[key]
+
+    def fluent_id(self, key: tuple[str, ...]) -> int:
+        if key not in self.fluent_ids:
+            self.fluent_ids[key] = len(self.fluent_ids)
+        return self.fluent_ids[key]
+
+    # numeric expressions
+    def expr(self, e: ast.NumExpr, b: dict[str, str]) -> tuple:
+        if isinstance(e, ast.Number):
+            return ("c", e.value)
+        if isinstance(e, ast.DurationVar):
+            return ("d",)
+        if isinstance(e, ast.FluentRef):
+            key = (e.name, *(b.get(x, x) for x in e.args))
+            if e.name in self.fluent_funcs:
+                return ("f", self.fluent_id(key))
+            return ("c", self.init_values.get(key, math.nan))
+        if isinstance(e, ast.Negate):
+            inner = self.expr(e.expr, b)
+            return ("c", -inner[1]) if inner[0] == "c" else ("neg", inner)
+        if isinstance(e, ast.BinaryOp):
+            left, right = self.expr(e.left, b), self.expr(e.right, b)
+            if left[0] == "c" and right[0] == "c":
+                from .task import evaluate
+                return ("c", evaluate((e.op, left, right), ()))
+            return (e.op, left, right)
+        raise GroundingError(f"unsupported expression {e}")
+
+    # conditions: fill parts[when] = [pos, neg, num]; return False if statically false
+    def condition(self, c: ast.Condition, b, parts, when: str, positive: bool = True) -> bool:
+        if isinstance(c, ast.And):
+            if not positive:
+                raise GroundingError("negated conjunctions are not supported")
+            return all(self.condition(p, b, parts, when) for p in c.parts)
+        if isinstance(c, ast.Timed):
+            return self.condition(c.condition, b, parts, c.when, positive)
+        if isinstance(c, ast.Not):
+            return self.condition(c.condition, b, parts, when, not positive)
+        if isinstance(c, ast.Atom):
+            key = (c.predicate, *(b.get(x, x) for x in c.args))
+            if c.predicate == "=":
+                return (key[1] == key[2]) == positive
+            if c.predicate not in self.fluent_preds:
+                return (key in self.init_set) == positive
+            parts.setdefault(when, ([], [], []))[0 if positive else 1].append(self.atom_id(key))
+            return True
+        if isinstance(c, ast.Comparison):
+            op = c.op if positive else {"<": ">=", "<=": ">", ">": "<=", ">=": "<", "=": "!="}[c.op]
+            if op == "!=":
+                raise GroundingError("negated numeric equality is not supported")
+            left, right = self.expr(c.left, b), self.expr(c.right, b)
+            e = ("-", left, right)
+            if left[0] == "c" and right[0] == "c":
+                return holds((op, ("c", left[1] - right[1])), ())
+            if right == ("c", 0.0):
+                e = left
+            parts.setdefault(when, ([], [], []))[2].append((op, e))
+            return True
+        raise GroundingError(f"unsupported condition {c}")
+
+    # effects: fill effs[when] = [add, del, num, conditional]
+    def effects(self, effs, b, out, when: str | None) -> None:
+        for e in effs:
+            if isinstance(e, ast.TimedEffect):
+                self.effects([e.effect], b, out, e.when)
+            elif isinstance(e, ast.ForallEffect):
+                names = [p.name for p in e.parameters]
+                domains = [self._objects_of(p.types) for p in e.parameters]
+                for combo in product(*domains):
+                    self.effects(e.effects, b | dict(zip(names, combo)), out, when)
+            elif isinstance(e, ast.WhenEffect):
+                parts: dict = {}
+                if not self.condition(e.condition, b, parts, when or "?"):
+                    continue
+                inner: dict = {}
+                self.effects(e.effects, b, inner, when)
+                for w, eff in inner.items():
+                    if any(k not in (w, "?") for k in parts):
+                        raise GroundingError("conditional effect whose condition and effect are at different times")
+                    merged = ([], [], [])
+                    for k in parts.values():
+                        for i in range(3):
+                            merged[i].extend(k[i])
+                    out.setdefault(w, ([], [], [], []))[3].append((_cond(merged), _effect(eff)))
+            else:
+                slot = out.setdefault(when or "start", ([], [], [], []))
+                if isinstance(e, ast.AtomEffect):
+                    key = (e.atom.predicate, *(b.get(x, x) for x in e.atom.args))
+                    slot[0 if e.positive else 1].append(self.atom_id(key))
+                else:
+                    key = (e.fluent.name, *(b.get(x, x) for x in e.fluent.args))
+                    slot[2].append((e.op, self.fluent_id(key), self.expr(e.expr, b)))
+
+    def _objects_of(self, types: tuple[str, ...]) -> list[str]:
+        out: list[str] = []
+        for t in types:
+            out += [o for o in self.objects.get(t, []) if o not in out]
+        return out
+
+    def _static_literals(self, cond, positive=True):
+        """(atom, positive) pairs of static predicates / equality in a conjunction."""
+        if isinstance(cond, ast.And):
+            for p in cond.parts:
+                yield from self._static_literals(p, positive)
+        elif isinstance(cond, ast.Timed):
+            yield from self._static_literals(cond.condition, positive)
+        elif isinstance(cond, ast.Not):
+            yield from self._static_literals(cond.condition, not positive)
+        elif isinstance(cond, ast.Atom) and cond.predicate not in self.fluent_preds:
+            yield cond, positive
+
+    def bindings(self, action):
+        cond = action.precondition if isinstance(action, ast.Action) else action.condition
+        params = action.parameters
+        names = [p.name for p in params]
+        checks: list[list] = [[] for _ in params]
+        for atom, positive in self._static_literals(cond):
+            idx = [names.index(x) for x in atom.args if x in names]
+            checks[max(idx) if idx else 0].append((atom, positive)) if params else None
+        domains = [self._objects_of(p.types) for p in params]
+        b: dict[str, str] = {}
+
+        def ok(atom, positive):
+            key = tuple(b.get(x, x) for x in atom.args)
+            if atom.predicate == "=":
+                return (key[0] == key[1]) == positive
+            return ((atom.predicate, *key) in self.init_set) == positive
+
+        def rec(i):
+            if i == len(params):
+                yield dict(b)
+                return
+            for obj in domains[i]:
+                b[names[i]] = obj
+                if all(ok(a, p) for a, p in checks[i]):
+                    yield from rec(i + 1)
+            b.pop(names[i], None)
+
+        yield from rec(0)
+
+    def ground_action(self, action, b, index: int) -> GroundAction | None:
+        args = tuple(b[p.name] for p in action.parameters)
+        parts: dict = {}
+        durative = isinstance(action, ast.DurativeAction)
+        cond = action.condition if durative else action.precondition
+        if not self.condition(cond, b, parts, "start"):
+            return None
+        duration = ()
+        if durative:
+            duration = tuple((d.op, self.expr(d.expr, b)) for d in action.duration)
+            for _, e in duration:
+                if e[0] == "c" and (e[1] != e[1] or e[1] < 0):
+                    return None
+        out: dict = {}
+        self.effects(action.effects, b, out, None if durative else "start")
+        empty = ([], [], [], [])
+        start_c, inv, end_c = (_cond(parts.get(w, ([], [], []))) for w in ("start", "all", "end"))
+        start_e, end_e = _effect(out.get("start", empty)), _effect(out.get("end", empty))
+        return GroundAction(index, action.name, args, durative, duration,
+                            _snap(start_c, start_e, inv), inv, _snap(end_c, end_e, inv))
+
+
+def _cond(parts) -> Condition:
+    pos, neg, num = parts
+    return Condition(frozenset(pos), frozenset(neg), tuple(dict.fromkeys(num)))
+
+
+def _effect(parts) -> Effect:
+    add, dele, num, cond = parts
+    return Effect(frozenset(add), frozenset(dele), tuple(num), tuple(cond))
+
+
+def _snap(cond: Condition, eff: Effect, inv: Condition) -> Snap:
+    """Reads include the invariant: it must hold just after a start and just before an end."""
+    ra, rf = cond.reads()
+    ia, iff = inv.reads()
+    ea, ef = eff.reads()
+    wa, wf = eff.writes()
+    return Snap(cond, eff, ra | ia | ea, rf | iff | ef, wa, wf)
+
+
+def _duration_fluents(action: GroundAction) -> frozenset[int]:
+    from .task import fluents_of
+    fl: set[int] = set()
+    for _, e in action.duration:
+        fluents_of(e, fl)
+    return frozenset(fl)
+
+
+def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluents=None) -> Task:
+    """Ground ``problem`` over ``domain``; ``init_atoms``/``init_fluents`` override its init."""
+    if init_fluents is not None:
+        problem = ast.Problem(problem.name, problem.domain_name, problem.objects, problem.init_atoms,
+                              dict(init_fluents), problem.goal, problem.metric, problem.source)
+    g = _Grounder(domain, problem, init_atoms)
+    actions: list[GroundAction] = []
+    for lifted in domain.actions:
+        for b in g.bindings(lifted):
+            ga = g.ground_action(lifted, b, len(actions))
+            if ga is not None:
+                actions.append(ga)
+    goal_parts: dict = {}
+    goal_ok = g.condition(problem.goal, {}, goal_parts, "start")
+    goal = _cond(goal_parts.get("start", ([], [], [])))
+    if not goal_ok:
+        goal = Condition(num=(("=", ("c", 1.0)),))
+    init_atoms_ids = frozenset(g.atom_id(k) for k in g.init_set if k[0] in g.fluent_preds)
+    actions = _reachable(actions, init_atoms_ids)
+    # the duration reads fluents at start: make that visible to the mutex test
+    fixed = []
+    for i, a in enumerate(actions):
+        df = _duration_fluents(a)
+        start = a.start
+        if df:
+            start = Snap(start.condition, start.effect, start.reads_atoms, start.reads_fluents | df,
+                         start.writes_atoms, start.writes_fluents)
+        fixed.append(GroundAction(i, a.name, a.args, a.durative, a.duration, start, a.invariant, a.end))
+    atoms = [None] * len(g.atom_ids)
+    for k, i in g.atom_ids.items():
+        atoms[i] = k
+    fluents = [None] * len(g.fluent_ids)
+    for k, i in g.fluent_ids.items():
+        fluents[i] = k
+    values = tuple(g.init_values.get(k, math.nan) for k in fluents)
+    statics = {k: v for k, v in g.init_values.items() if k[0] not in g.fluent_funcs}
+    return Task(atoms, fluents, fixed, init_atoms_ids, values, goal, statics, domain, problem)
+
+
+def _reachable(actions: list[GroundAction], init: frozenset[int]) -> list[GroundAction]:
+    """Actions whose delete-relaxed start/invariant/end conditions can become true."""
+    need: list[int] = []
+    users: dict[int, list[int]] = {}
+    for i, a in enumerate(actions):
+        pre = (a.start.condition.pos | a.invariant.pos | (a.end.condition.pos - a.start.effect.add))
+        need.append(len(pre))
+        for p in pre:
+            users.setdefault(p, []).append(i)
+    reached = set(init)
+    todo = list(init)
+    fired = [n == 0 for n in need]
+    queue = [i for i, f in enumerate(fired) if f]
+    while queue or todo:
+        while todo:
+            p = todo.pop()
+            for i in users.get(p, ()):
+                need[i] -= 1
+                if need[i] == 0 and not fired[i]:
+                    fired[i] = True
+                    queue.append(i)
+        if queue:
+            a = actions[queue.pop()]
+            adds = set(a.start.effect.add | a.end.effect.add)
+            for snap in (a.start, a.end):
+                for _, eff in snap.effect.conditional:
+                    adds |= eff.add
+            for p in adds - reached:
+                reached.add(p)
+                todo.append(p)
+    return [a for a, f in zip(actions, fired) if f]
