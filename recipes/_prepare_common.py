@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import csv
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -157,6 +158,7 @@ def run(
     @cli_guard(f"prepare-{corpus}")
     def main() -> int:
         args = parser(description).parse_args(argv)
+        manifest.format_of(args.out)
         corpus_dir = require_dir(args.corpus_dir)
         root = manifest.data_root(args.data_root) or corpus_dir.resolve().parent
         require_dir(root)
@@ -183,3 +185,28 @@ def run(
 
     return main()
 
+
+
+def read_table(path: Path, required: Iterable[str]) -> list[tuple[int, dict]]:
+    """Rows of a corpus's CSV label file as (line number, row); InputError if unusable."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        text = path.read_text(encoding="latin-1")
+    reader = csv.DictReader(text.splitlines())
+    missing = [c for c in required if c not in (reader.fieldnames or [])]
+    if missing:
+        raise InputError(f"{path}:1", f"missing column(s) {', '.join(missing)}")
+    rows = []
+    for raw in reader:
+        rows.append((reader.line_num, {k: (v or "").strip() for k, v in raw.items() if k}))
+    return rows
+
+
+def first_existing(folder: Path, names: Iterable[str]) -> Path:
+    """The first of ``names`` present in ``folder``; InputError naming the first if none."""
+    names = list(names)
+    for name in names:
+        if (folder / name).is_file():
+            return folder / name
+    raise InputError(folder / names[0], "no such file")

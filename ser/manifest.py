@@ -54,7 +54,8 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DATA_ROOT = REPO_ROOT.parent / "shared" / "corpora"
 
 
-def _format(path: Path) -> str:
+def format_of(path: Path) -> str:
+    """"jsonl" or "csv" from the suffix; InputError for anything else."""
     suffix = path.suffix.lower()
     if suffix in (".jsonl", ".json", ".ndjson"):
         return "jsonl"
@@ -146,7 +147,7 @@ def read(
 ) -> list[dict]:
     """Rows of a .jsonl or .csv manifest, validated; ids (when given) must be unique."""
     path = Path(path)
-    kind = _format(path)
+    kind = format_of(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -174,7 +175,7 @@ def _csv_cell(value) -> str:
 def write(rows: Iterable[dict], path: str | os.PathLike) -> int:
     """Write rows (validated as full rows) to .jsonl or .csv; returns the row count."""
     path = Path(path)
-    kind = _format(path)
+    kind = format_of(path)
     clean = []
     seen: set[str] = set()
     for index, raw in enumerate(rows, start=1):

@@ -152,3 +152,189 @@ def test_emodb_bad_rating_line(tmp_path, capsys):
     assert f"{root / 'erkennung.txt'}:3: expected" in err
     got = {r["id"]: r["naturalness"] for r in manifest.read(tmp_path / "m.jsonl")}
     assert got == {"emodb_03a01Fa": 0.75, "emodb_03a01Nc": None}
+
+
+# --- corpora we do not have: tiny fake trees in the official layouts -------------
+
+
+def run_fake(corpus, root, tmp_path, capsys, expect=0, *extra):
+    out = tmp_path / f"{corpus}.jsonl"
+    code = prepare(corpus, root, out, *extra)
+    err = capsys.readouterr().err
+    assert code == expect, err
+    return {r["id"]: r for r in manifest.read(out)}, err
+
+
+def test_iemocap_fake_tree(tmp_path, capsys):
+    root = tmp_path / "IEMOCAP_full_release"
+    for n in (1, 2):
+        session = root / f"Session{n}"
+        dialog = f"Ses0{n}F_impro01"
+        evaluation = session / "dialog" / "EmoEvaluation"
+        (evaluation / "Categorical").mkdir(parents=True)
+        (evaluation / "Categorical" / f"{dialog}_e1_cat.txt").write_text("junk\n")
+        (evaluation / f"{dialog}.txt").write_text(
+            "% [START_TIME - END_TIME] TURN_NAME EMOTION [V, A, D]\n\n"
+            f"[6.2901 - 8.2357]\t{dialog}_F000\tneu\t[2.5000, 2.5000, 2.5000]\n"
+            "C-E2:\tNeutral;\t()\n"
+            f"[10.0100 - 11.3925]\t{dialog}_M000\tfru\t[2.0000, 3.5000, 3.5000]\n"
+            f"[14.8872 - 18.0175]\t{dialog}_M001\texc\t[4.0000, 4.0000, 3.0000]\n"
+        )
+        for turn in ("F000", "M000", "M001"):
+            tone(session / "sentences" / "wav" / dialog / f"{dialog}_{turn}.wav")
+        (session / "sentences" / "wav" / dialog / f"{dialog}_F000.pk").write_bytes(b"x")
+    rows, err = run_fake("iemocap", root, tmp_path, capsys)
+    assert len(rows) == 6
+    row = rows["iemocap_Ses02F_impro01_M001"]
+    assert (row["speaker"], row["gender"], row["emotion"], row["arousal"]) == (
+        "iemocap_Ses02M", "male", "excited", "high")
+    assert rows["iemocap_Ses01F_impro01_M000"]["arousal"] is None  # frustrated
+    assert rows["iemocap_Ses01F_impro01_F000"]["path"] == (
+        "IEMOCAP_full_release/Session1/sentences/wav/Ses01F_impro01/Ses01F_impro01_F000.wav")
+    assert "_F000.pk: not audio" in err
+    # a label without audio and audio without a label are both named
+    (root / "Session1" / "sentences" / "wav" / "Ses01F_impro01" / "Ses01F_impro01_M001.wav").unlink()
+    tone(root / "Session1" / "sentences" / "wav" / "Ses01F_impro01" / "Ses01F_impro01_F009.wav")
+    rows, err = run_fake("iemocap", root, tmp_path, capsys, 2)
+    assert len(rows) == 5
+    assert "Ses01F_impro01.txt:6: no audio for Ses01F_impro01_M001" in err
+    assert "Ses01F_impro01_F009.wav: no summary line" in err
+
+
+def test_msp_improv_fake_tree(tmp_path, capsys):
+    root = tmp_path / "MSP-IMPROV"
+    clips = {
+        "S01A-F01-P-FM01": ("A", "4.5"), "S01A-M01-S-FM02": ("N", "NaN"),
+        "S02H-F02-R-MF01": ("X", "1.0"), "S03S-M02-T-MF03": ("S", "3.0"),
+    }
+    lines = []
+    for clip, (label, natural) in clips.items():
+        lines.append(f"UTD-IMPROV-{clip}.avi; {label}; A:3.200000; V:2.000000; D:2.500000 ; N:{natural};")
+        lines.append("rater07; Angry; Frustrated; A:4.0; V:2.0; D:3.0; N:4.0;")
+        lines.append("")
+        sentence, speaker, kind = clip.split("-")[:3]
+        session = f"session{int(speaker[1:])}"
+        tone(root / session / sentence / kind / f"MSP-IMPROV-{clip}.wav")
+        (root / session / sentence / kind / f"MSP-IMPROV-{clip}.avi").write_bytes(b"video")
+    (root / "Evalution.txt").write_text("\n".join(lines) + "\n")
+    rows, err = run_fake("msp_improv", root, tmp_path, capsys)
+    assert len(rows) == 4
+    row = rows["msp_improv_S01A-F01-P-FM01"]
+    assert (row["speaker"], row["gender"], row["emotion"], row["arousal"], row["naturalness"]) == (
+        "msp_improv_F01", "female", "angry", "high", 0.875)
+    assert rows["msp_improv_S01A-M01-S-FM02"]["naturalness"] is None
+    assert rows["msp_improv_S02H-F02-R-MF01"]["emotion"] is None  # no agreement
+    assert rows["msp_improv_S03S-M02-T-MF03"]["arousal"] == "low"
+    assert err == ""
+    tone(root / "session1" / "S01A" / "P" / "MSP-IMPROV-S01A-X01-P-FM09.wav")
+    _, err = run_fake("msp_improv", root, tmp_path, capsys, 2)
+    assert "MSP-IMPROV-S01A-X01-P-FM09.wav: name is not" in err
+
+
+def test_msp_podcast_fake_tree(tmp_path, capsys):
+    root = tmp_path / "MSP-Podcast"
+    (root / "Labels").mkdir(parents=True)
+    (root / "Labels" / "labels_consensus.csv").write_text(
+        "FileName,EmoClass,EmoAct,EmoVal,EmoDom,SpkrID,Gender,Split_Set\n"
+        "MSP-PODCAST_0001_0008.wav,N,4.2,4.4,4.8,127,Female,Development\n"
+        "MSP-PODCAST_0001_0019.wav,A,6.0,2.0,6.2,127,Female,Train\n"
+        "MSP-PODCAST_0002_0033.wav,C,4.0,3.0,4.0,Unknown,Unknown,Train\n"
+        "MSP-PODCAST_0003_0001.wav,Z,4.0,3.0,4.0,12,Male,Train\n"
+    )
+    for name in ("0001_0008", "0001_0019", "0002_0033", "0003_0001", "0004_0002"):
+        tone(root / "Audios" / f"MSP-PODCAST_{name}.wav")
+    rows, err = run_fake("msp_podcast", root, tmp_path, capsys, 2, "--naturalness", "1")
+    assert sorted(rows) == ["msp_podcast_MSP-PODCAST_0001_0008", "msp_podcast_MSP-PODCAST_0001_0019",
+                            "msp_podcast_MSP-PODCAST_0002_0033"]
+    row = rows["msp_podcast_MSP-PODCAST_0002_0033"]
+    assert (row["speaker"], row["gender"], row["emotion"], row["arousal"], row["valence"]) == (
+        "msp_podcast_unknown-0002", None, "contempt", None, "negative")
+    assert rows["msp_podcast_MSP-PODCAST_0001_0019"]["speaker"] == "msp_podcast_127"
+    assert all(r["naturalness"] == 1.0 for r in rows.values())
+    assert "labels_consensus.csv:5: EmoClass 'Z'" in err
+    assert "MSP-PODCAST_0004_0002.wav: no label" in err
+
+
+def test_msp_podcast_needs_its_label_file(tmp_path, capsys):
+    tone(tmp_path / "MSP-Podcast" / "Audios" / "MSP-PODCAST_0001_0008.wav")
+    (tmp_path / "MSP-Podcast" / "Labels").mkdir()
+    assert prepare("msp_podcast", tmp_path / "MSP-Podcast", tmp_path / "m.jsonl") == 2
+    assert "Labels/labels_consensus.csv: no such file" in capsys.readouterr().err
+
+
+def test_crema_d_fake_tree(tmp_path, capsys):
+    root = tmp_path / "CREMA-D"
+    for name in ("1001_DFA_ANG_XX", "1001_IEO_SAD_LO", "1002_TIE_DIS_HI", "1091_WSI_NEU_XX"):
+        tone(root / "AudioWAV" / f"{name}.wav")
+    (root / "VideoDemographics.csv").write_text(
+        "ActorID,Age,Sex,Race,Ethnicity\n1001,51,Male,Caucasian,Not Hispanic\n"
+        "1002,21,Female,Caucasian,Not Hispanic\n1091,29,Female,Asian,Not Hispanic\n"
+        "1076,25,Female,African American,Not Hispanic\n"
+    )
+    rows, err = run_fake("crema_d", root, tmp_path, capsys)
+    assert len(rows) == 4
+    assert (rows["crema_d_1001_DFA_ANG_XX"]["gender"], rows["crema_d_1001_DFA_ANG_XX"]["arousal"]) == (
+        "male", "high")
+    assert rows["crema_d_1002_TIE_DIS_HI"]["arousal"] is None
+    assert rows["crema_d_1091_WSI_NEU_XX"]["speaker"] == "crema_d_1091"
+    (root / "AudioWAV" / "1076_MTI_SAD_XX.wav").write_bytes(b"")  # the corpus's empty file
+    tone(root / "AudioWAV" / "1001_DFA_JOY_XX.wav")
+    rows, err = run_fake("crema_d", root, tmp_path, capsys, 2)
+    assert len(rows) == 4
+    assert "1076_MTI_SAD_XX.wav: unreadable audio" in err
+    assert "1001_DFA_JOY_XX.wav: unknown sentence DFA or emotion JOY" in err
+
+
+def test_savee_fake_tree(tmp_path, capsys):
+    root = tmp_path / "SAVEE"
+    for speaker, name in (("DC", "a01"), ("DC", "sa15"), ("JE", "su03"), ("KL", "n30")):
+        tone(root / "AudioData" / speaker / f"{name}.wav")
+    (root / "AudioData" / "Info.txt").write_text("about the corpus")
+    rows, err = run_fake("savee", root, tmp_path, capsys)
+    assert sorted(rows) == ["savee_DC_a01", "savee_DC_sa15", "savee_JE_su03", "savee_KL_n30"]
+    assert rows["savee_DC_sa15"]["emotion"] == "sad" and rows["savee_JE_su03"]["arousal"] == "high"
+    assert {r["gender"] for r in rows.values()} == {"male"}
+    tone(root / "AudioData" / "XX" / "a01.wav")
+    tone(root / "AudioData" / "JK" / "zz01.wav")
+    _, err = run_fake("savee", root, tmp_path, capsys, 2)
+    assert "XX/a01.wav: folder XX is not a SAVEE speaker" in err
+    assert "JK/zz01.wav: name is not" in err
+
+
+def test_tess_fake_tree(tmp_path, capsys):
+    root = tmp_path / "TESS Toronto emotional speech set data"
+    for folder, name in (("OAF_angry", "OAF_back_angry"), ("OAF_Pleasant_surprise", "OAF_back_ps"),
+                         ("YAF_sad", "YAF_germ_sad"), ("YAF_pleasant_surprised", "YAF_bean_ps")):
+        tone(root / folder / f"{name}.wav")
+    rows, err = run_fake("tess", root, tmp_path, capsys)
+    assert sorted(rows) == ["tess_OAF_back_angry", "tess_OAF_back_ps", "tess_YAF_bean_ps",
+                            "tess_YAF_germ_sad"]
+    assert rows["tess_OAF_back_ps"]["emotion"] == "surprised"
+    assert rows["tess_YAF_germ_sad"]["speaker"] == "tess_YAF"
+    tone(root / "YAF_sad" / "YAF_moon_happy.wav")
+    _, err = run_fake("tess", root, tmp_path, capsys, 2)
+    assert "YAF_moon_happy.wav: file says yaf happy, folder YAF_sad" in err
+
+
+def test_enterface_fake_tree(tmp_path, capsys):
+    root = tmp_path / "enterface database"
+    for subject, folder, code, sentence in ((1, "anger", "an", 1), (1, "sadness", "sa", 5),
+                                            (16, "disgust", "di", 2)):
+        clip = root / f"subject {subject}" / folder / f"sentence {sentence}" / f"s{subject}_{code}_{sentence}"
+        tone(clip.with_suffix(".wav"))
+        clip.with_suffix(".avi").parent.mkdir(parents=True, exist_ok=True)
+        clip.with_suffix(".avi").write_bytes(b"video")
+    tone(root / "subject 6" / "fear" / "s6_fe_3.wav")  # subject 6 has no sentence folders
+    rows, err = run_fake("enterface", root, tmp_path, capsys)
+    assert sorted(rows) == ["enterface_s16_di_2", "enterface_s1_an_1", "enterface_s1_sa_5",
+                            "enterface_s6_fe_3"]
+    assert rows["enterface_s1_sa_5"]["arousal"] == "low"
+    assert rows["enterface_s16_di_2"]["arousal"] is None
+    assert rows["enterface_s6_fe_3"]["gender"] is None and rows["enterface_s6_fe_3"]["speaker"] == "enterface_s6"
+    video = root / "subject 2" / "fear" / "sentence 1" / "s2_fe_1.avi"
+    video.parent.mkdir(parents=True)
+    video.write_bytes(b"video")
+    tone(root / "subject 3" / "anger" / "sentence 1" / "s4_an_1.wav")
+    _, err = run_fake("enterface", root, tmp_path, capsys, 2)
+    assert "s2_fe_1.avi: video only" in err
+    assert "s4_an_1.wav: subject 4 in folder of subject 3" in err
