@@ -43,6 +43,9 @@ COLUMNS = (
 # Columns a full manifest (one written by a recipe) must fill in every row.
 FULL = ("id", "path", "duration", "speaker", "corpus", "language")
 NUMERIC = ("duration", "naturalness")
+# Label columns where null is a value ("unknown" / "left out", e.g. disgust
+# for arousal): requiring them means the column must be there, not filled.
+NULLABLE = ("gender", "emotion", "arousal", "valence", "naturalness")
 CHOICES = {
     "gender": GENDERS,
     "emotion": EMOTIONS,
@@ -83,6 +86,9 @@ def validate_row(
 ) -> dict:
     """A clean row with every column (``None`` where absent); InputError(where) if bad.
 
+    Every column in ``require`` must be present; identifying columns must also
+    be filled, label columns (``NULLABLE``) may be null.
+
     ``strict=False`` keeps label values outside the vocabularies instead of
     refusing them (``ser-eval`` skips arousal values other than high/low).
     """
@@ -101,7 +107,9 @@ def validate_row(
             raise InputError(where, f"{column} must be text, got {value!r}")
         row[column] = value
     for column in require:
-        if row.get(column) is None:
+        if column not in raw:
+            raise InputError(where, f"missing column {column}")
+        if row[column] is None and column not in NULLABLE:
             raise InputError(where, f"missing {column}")
     if row["duration"] is not None and row["duration"] <= 0:
         raise InputError(where, f"duration must be positive, got {row['duration']}")

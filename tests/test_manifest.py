@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -102,6 +103,26 @@ def test_partial_manifest_for_evaluation(tmp_path):
     got = manifest.read(path, require=("path",), strict=False)
     assert [r["arousal"] for r in got] == ["high", "medium"]
     assert got[1]["speaker"] is None and got[0]["duration"] is None
+
+
+def test_required_label_column_may_be_null_but_must_exist(tmp_path):
+    path = tmp_path / "m.jsonl"
+    write_lines(path, [{"path": "a.wav", "arousal": "low"}, {"path": "b.wav", "arousal": None}])
+    got = manifest.read(path, require=("path", "arousal"))
+    assert [r["arousal"] for r in got] == ["low", None]
+    write_lines(path, [{"path": "a.wav", "arousal": "low"}, {"path": "b.wav"}])
+    with pytest.raises(InputError, match=r"m\.jsonl:2: missing column arousal"):
+        manifest.read(path, require=("path", "arousal"))
+    csv_path = tmp_path / "m.csv"
+    csv_path.write_text("path,speaker\na.wav,s1\n", encoding="utf-8")
+    with pytest.raises(InputError, match=r"m\.csv:2: missing column arousal"):
+        manifest.read(csv_path, require=("path", "arousal"))
+
+
+def test_committed_manifests_read_as_evaluation_input():
+    rows = manifest.read(Path(__file__).resolve().parent.parent / "data_manifests" / "emovo.jsonl",
+                         require=("path", "arousal"))
+    assert sum(r["arousal"] is None for r in rows) == 84  # disgust, kept but unlabelled
 
 
 def test_unknown_format_and_missing_file(tmp_path):
