@@ -1,0 +1,1 @@
+"""Bundled PDDL domains (data files beside small generators)."""
