@@ -118,7 +118,8 @@ class Loop:
         """Execute until done, ``max_time`` or interruption; returns the summary."""
         try:
             self.log.emit(0.0, "start", children=[s.child for s in self.sensors],
-                          threshold=self.config.threshold, tick=self.config.tick)
+                          threshold=self.config.threshold, tick=self.config.tick,
+                          fluents={" ".join(k): v for k, v in sorted(self.state.fluents.items())})
             self._replan(0.0, "initial")
             self._drain(0.0)
             while self.completed_at is None:
@@ -139,7 +140,9 @@ class Loop:
         children = {}
         for sensor in self.sensors:
             child = sensor.child
+            extra = sensor.summary() if hasattr(sensor, "summary") else {}
             children[child] = {
+                **extra,
                 "observations": self._obs_count[child],
                 "lost": child in self._lost,
                 **{f: self.state.fluents.get((f, child)) for f in ("pleasure", "arousal",
@@ -220,8 +223,9 @@ class Loop:
             if nxt is None or nxt > t + 1e-9:
                 return
             self._set_now(max(self.now, nxt))
+            before = dict(self.state.fluents)
             outcome = self.dispatcher.execute(self.state)
-            self._outcome(outcome)
+            self._outcome(outcome, _changes(before, self.state.fluents))
             if self._triggers:
                 self._settle(self.now)
             self._completion(self.now)
@@ -232,9 +236,9 @@ class Loop:
         self.clock.advance_to(t)
         self.now = t
 
-    def _outcome(self, out: Outcome) -> None:
+    def _outcome(self, out: Outcome, changed: dict | None = None) -> None:
         step = out.step
-        fields = {"action": step.label, "version": self.version}
+        fields = {"action": step.label, "version": self.version, "changed": changed or None}
         if out.kind == "dispatch":
             self.dispatched += 1
             self.log.emit(out.t, "dispatch", start=step.start, duration=step.duration, **fields)
@@ -278,8 +282,10 @@ class Loop:
         self.log.emit(t, "plan_broken", action=fail.step.label, when=fail.when,
                       condition=fail.condition, at=fail.t, version=self.version)
         if fail.running and fail.t <= t + 1e-9 and fail.when != "end":
+            before = dict(self.state.fluents)
             self.dispatcher.abort(self.state, fail.step)
-            self.log.emit(t, "action_aborted", action=fail.step.label, why=fail.condition)
+            self.log.emit(t, "action_aborted", action=fail.step.label, why=fail.condition,
+                          changed=_changes(before, self.state.fluents) or None)
         self._trigger("conditions", action=fail.step.label, condition=fail.condition)
 
     def _trigger(self, reason: str, **detail) -> None:
@@ -335,6 +341,11 @@ class Loop:
         if pred.failure is not None:
             self.log.emit(t, "plan_unverified", version=self.version,
                           action=pred.failure.step.label, condition=pred.failure.condition)
+
+
+def _changes(before: dict, after: dict) -> dict:
+    """Fluents whose value a happening changed, keyed ``"pleasure c1"`` for the log."""
+    return {" ".join(k): v for k, v in sorted(after.items()) if before.get(k) != v}
 
 
 def percentile(values: Sequence[float], q: float) -> float:
