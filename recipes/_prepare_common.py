@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import collections
 import csv
+import os
 import sys
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -30,12 +31,17 @@ AUDIO_SUFFIXES = (".wav", ".flac")
 MAX_NOTES = 20
 
 
+def _absolute(path: Path) -> Path:
+    """Absolute and normalised, but symlinks kept: a linked corpus stays under its root."""
+    return Path(os.path.abspath(path))
+
+
 class Collector:
     """Rows of one corpus, plus the problems and notes met while walking it."""
 
     def __init__(self, corpus: str, root: Path, naturalness: float | None = None):
         self.corpus = corpus
-        self.root = root.resolve()
+        self.root = _absolute(root)
         self.default_naturalness = naturalness
         self.rows: list[dict] = []
         self.problems: list[str] = []
@@ -53,7 +59,7 @@ class Collector:
     def relative(self, path: Path) -> str:
         """``path`` relative to the data root, with forward slashes."""
         try:
-            return path.resolve().relative_to(self.root).as_posix()
+            return _absolute(path).relative_to(self.root).as_posix()
         except ValueError:
             raise InputError(path, f"is not inside the data root {self.root}") from None
 
@@ -160,7 +166,7 @@ def run(
         args = parser(description).parse_args(argv)
         manifest.format_of(args.out)
         corpus_dir = require_dir(args.corpus_dir)
-        root = manifest.data_root(args.data_root) or corpus_dir.resolve().parent
+        root = manifest.data_root(args.data_root) or _absolute(corpus_dir).parent
         require_dir(root)
         if args.naturalness is not None and not 0.0 <= args.naturalness <= 1.0:
             raise InputError("--naturalness", f"must be in [0, 1], got {args.naturalness}")

@@ -17,6 +17,12 @@ RECIPES = REPO / "recipes"
 MANIFESTS = REPO / "data_manifests"
 
 
+@pytest.fixture(autouse=True)
+def _no_data_root_env(monkeypatch):
+    """Recipes default to $SER_DATA_ROOT; the tests choose their roots themselves."""
+    monkeypatch.delenv(manifest.DATA_ROOT_ENV, raising=False)
+
+
 def recipe(corpus):
     spec = importlib.util.spec_from_file_location(f"prepare_{corpus}", RECIPES / corpus / "prepare.py")
     module = importlib.util.module_from_spec(spec)
@@ -338,3 +344,31 @@ def test_enterface_fake_tree(tmp_path, capsys):
     _, err = run_fake("enterface", root, tmp_path, capsys, 2)
     assert "s2_fe_1.avi: video only" in err
     assert "s4_an_1.wav: subject 4 in folder of subject 3" in err
+
+
+def test_symlinked_corpus_keeps_paths_under_the_root(tmp_path, capsys):
+    real = tmp_path / "disk" / "SAVEE"
+    tone(real / "AudioData" / "DC" / "a01.wav")
+    (tmp_path / "root").mkdir()
+    (tmp_path / "root" / "savee").symlink_to(real)
+    out = tmp_path / "m.jsonl"
+    assert prepare("savee", tmp_path / "root" / "savee", out) == 0
+    assert manifest.read(out)[0]["path"] == "savee/AudioData/DC/a01.wav"
+
+
+def test_script_runs_from_any_folder(tmp_path, corpora_root):
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k != manifest.DATA_ROOT_ENV}
+    out = tmp_path / "emovo.csv"
+    done = subprocess.run(
+        [sys.executable, str(RECIPES / "emovo" / "prepare.py"), "--corpus-dir",
+         str(corpora_root / "emovo"), "--out", str(out)],
+        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "wrote 588 rows" in done.stdout
+    rows = manifest.read(out)
+    assert rows == manifest.read(MANIFESTS / "emovo.jsonl")
