@@ -1,7 +1,7 @@
 """Write the EMOVO manifest from <speaker>/<emotion>-<speaker>-<sentence>.(wav|flac).
 
 Speakers f1-f3 are female, m1-m3 male; emotions dis, gio, neu, pau, rab, sor,
-tri; sentences b1-b3, d1-d2, l1-l4, n1-n5, s1-s2. The corpus PDF is skipped.
+tri; 14 sentences b1-b3, d1-d2, l1-l4, n1-n5. The corpus PDF is skipped.
 """
 
 from __future__ import annotations
