@@ -142,7 +142,8 @@ def _csv_rows(path: Path, text: str):
     reader = csv.DictReader(io.StringIO(text), delimiter=delimiter)
     if reader.fieldnames is None:
         return
-    if None in reader.fieldnames or len(set(reader.fieldnames)) != len(reader.fieldnames):
+    names = [name.strip() for name in reader.fieldnames]
+    if "" in names or len(set(names)) != len(names):
         raise InputError(f"{path}:1", "header has empty or repeated column names")
     for raw in reader:
         if None in raw:

@@ -95,6 +95,13 @@ def test_csv_errors_name_the_line(tmp_path):
         manifest.read(path, require=("path",))
 
 
+def test_csv_header_must_name_each_column_once(tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("path,path\na.wav,b.wav\n", encoding="utf-8")
+    with pytest.raises(InputError, match=r"m\.csv:1: header"):
+        manifest.read(path, require=("path",))
+
+
 def test_partial_manifest_for_evaluation(tmp_path):
     path = tmp_path / "m.csv"
     path.write_text("path,arousal,speaker\na.wav,high,s1\nb.wav,medium,\n", encoding="utf-8")
