@@ -145,6 +145,7 @@ def _csv_rows(path: Path, text: str):
     names = [name.strip() for name in reader.fieldnames]
     if "" in names or len(set(names)) != len(names):
         raise InputError(f"{path}:1", "header has empty or repeated column names")
+    reader.fieldnames = names
     for raw in reader:
         if None in raw:
             raise InputError(f"{path}:{reader.line_num}", "more cells than header columns")
