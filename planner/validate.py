@@ -60,6 +60,8 @@ class Result:
 
     ``kind`` classifies the failure (``step``, ``duration``, ``condition``,
     ``invariant``, ``mutex``, ``effect``, ``goal``) and ``time`` says when.
+    ``values`` are the fluents at the end of a valid plan, e.g.
+    ``values[("pleasure", "c1")]`` (what the plan predicts, for monitoring).
     """
 
     valid: bool
@@ -67,6 +69,7 @@ class Result:
     failure: str | None = None
     kind: str | None = None
     time: float | None = None
+    values: dict[tuple[str, ...], float] = field(default_factory=dict, repr=False)
 
     def __bool__(self) -> bool:
         return self.valid
@@ -452,8 +455,9 @@ def _check_duration(world: _World, ev: _Event, s: _State, tolerance: float) -> N
         ok = {"=": abs(d - bound) < tolerance, "<=": d - bound <= tolerance,
               ">=": bound - d <= tolerance}[dc.op]
         if not ok:
+            where = "" if isinstance(dc.expr, ast.Number) else f", which is {bound:.6g} here"
             raise _Invalid("duration", ev.time, f"{ev.label()}: duration {d:g} violates "
-                           f"(?duration {dc.op} {_expr_text(dc.expr, ev.env)}) = {bound:g}")
+                           f"({dc.op} ?duration {_expr_text(dc.expr, ev.env)}){where}")
 
 
 def _check_conditions(world: _World, ev: _Event, s: _State) -> None:
@@ -603,7 +607,7 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
     if bad is not None:
         raise _Invalid("goal", makespan, f"goal {_explain(world, bad, _Env({}), state)} at the end "
                        f"of the plan ({makespan:.3f})")
-    return Result(True, makespan)
+    return Result(True, makespan, values=dict(state.values))
 
 
 # --------------------------------------------------------------------- command

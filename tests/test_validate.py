@@ -1,0 +1,205 @@
+"""The plan validator: real plans pass, each kind of broken plan fails for the right reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from planner.pddl import parse_domain, parse_problem
+from planner.validate import Result, main, read_plan, validate
+
+SQUIRREL = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+
+# A hand-written plan for the paper's problem (its own plan does not fit the paper's tables).
+PAPER_PLAN = """\
+0.000: (move kenny kenny_wp toy1_wp) [10.000]
+10.001: (classify kenny toy1 toy1_wp) [60.000]
+70.002: (kid_give c1 kenny toy1 toy1_wp toy1_wp) [60.000]
+130.003: (move kenny toy1_wp box1_wp) [10.000]
+140.004: (tidy kenny toy1 box1 box1_wp) [30.000]
+170.005: (move kenny box1_wp toy2_wp) [10.000]
+180.006: (classify kenny toy2 toy2_wp) [60.000]
+240.007: (pickup kenny toy2 toy2_wp) [60.000]
+300.008: (move kenny toy2_wp box1_wp) [10.000]
+310.009: (tidy kenny toy2 box1 box1_wp) [30.000]
+340.010: (improve-distress c1) [10.000]
+350.011: (improve-distress c3) [20.000]
+370.012: (move kenny box1_wp toy3_wp) [10.000]
+380.013: (classify kenny toy3 toy3_wp) [60.000]
+440.014: (pickup kenny toy3 toy3_wp) [60.000]
+500.015: (move kenny toy3_wp box1_wp) [10.000]
+510.016: (tidy kenny toy3 box1 box1_wp) [30.000]
+"""
+
+ZENO_PLAN = """\
+0.000: (board person1 plane1 city0) [0.300]
+0.301: (debark person1 plane1 city0) [0.600]
+0.902: (fly plane1 city0 city1) [3.424]
+"""
+
+
+@pytest.fixture(scope="module")
+def paper():
+    domain = parse_domain((SQUIRREL / "domain.pddl").read_text(), "domain.pddl")
+    problem = parse_problem((SQUIRREL / "problem.pddl").read_text(), "problem.pddl", domain)
+    return domain, problem
+
+
+def _ipc(root: Path, name: str, instance: int):
+    folder = root / "ipc-2002" / name
+    domain = parse_domain((folder / "domain.pddl").read_text(), "domain.pddl")
+    text = (folder / "instances" / f"instance-{instance}.pddl").read_text()
+    return domain, parse_problem(text, f"instance-{instance}.pddl", domain)
+
+
+@pytest.fixture(scope="module")
+def zeno(pddl_bench_root):
+    return _ipc(pddl_bench_root, "zenotravel-time-automatic", 1)
+
+
+def _edit(plan: str, old: str, new: str) -> str:
+    assert old in plan, old
+    return plan.replace(old, new)
+
+
+def _fails(result: Result, kind: str, *words: str) -> None:
+    assert not result.valid, "the broken plan was accepted"
+    assert result.kind == kind, result.failure
+    for w in words:
+        assert w in result.failure, result.failure
+
+
+def test_paper_plan_is_valid_with_duration_dependent_effects(paper):
+    result = validate(*paper, PAPER_PLAN)
+    assert result.valid, result.failure
+    assert result.makespan == pytest.approx(540.016)
+    v = result.values
+    task_seconds = 450  # every task action but kid_give lowers every child's pleasure 0.002/s
+    assert v[("pleasure", "c1")] == pytest.approx(0.4 - 0.002 * task_seconds + 0.3 + 0.02 * 10)
+    assert v[("arousal", "c1")] == pytest.approx(0.4 + 0.3 - 0.02 * 10)
+    assert v[("pleasure", "c3")] == pytest.approx(0.83 - 0.002 * task_seconds + 0.02 * 20)
+    assert v[("arousal", "c3")] == pytest.approx(0.98 - 0.02 * 20)
+    assert v[("pleasure", "c2")] == pytest.approx(1.0 - 0.002 * task_seconds)
+
+
+def test_planner_plan_object_is_accepted(paper):
+    from planner.plan import parse_ipc
+
+    assert validate(*paper, parse_ipc(PAPER_PLAN)).valid
+
+
+def test_shifted_time_breaks_the_busy_mutex(paper):
+    # classify starting while move still runs: not_busy is false
+    bad = _edit(PAPER_PLAN, "10.001: (classify", "5.000: (classify")
+    _fails(validate(*paper, bad), "condition", "classify kenny toy1 toy1_wp", "(not_busy)")
+
+
+def test_happenings_closer_than_tolerance_over_ten_are_simultaneous(paper):
+    # 0.00005 after move's end is the same happening: not_busy is not yet back
+    bad = _edit(PAPER_PLAN, "10.001: (classify", "10.00005: (classify")
+    _fails(validate(*paper, bad), "condition", "(not_busy)")
+    # the same plan passes under a tolerance that separates them
+    assert validate(*paper, bad, tolerance=0.0001).valid
+
+
+def test_dropped_action_leaves_a_condition_false(paper):
+    bad = _edit(PAPER_PLAN, "10.001: (classify kenny toy1 toy1_wp) [60.000]\n", "")
+    _fails(validate(*paper, bad), "condition", "tidy kenny toy1 box1 box1_wp", "(classified toy1)")
+
+
+def test_dropped_last_action_misses_the_goal(paper):
+    bad = _edit(PAPER_PLAN, "510.016: (tidy kenny toy3 box1 box1_wp) [30.000]\n", "")
+    _fails(validate(*paper, bad), "goal", "(in_box box1 toy3)")
+
+
+def test_wrong_fixed_duration(paper):
+    bad = _edit(PAPER_PLAN, "(move kenny kenny_wp toy1_wp) [10.000]", "(move kenny kenny_wp toy1_wp) [9.000]")
+    _fails(validate(*paper, bad), "duration", "move kenny kenny_wp toy1_wp", "= ?duration 10")
+
+
+def test_violated_duration_inequality(paper):
+    bad = _edit(PAPER_PLAN, "(improve-distress c3) [20.000]", "(improve-distress c3) [31.000]")
+    _fails(validate(*paper, bad), "duration", "improve-distress c3", "(<= ?duration 30)")
+    # within the tolerance past the bound is still accepted (VAL's rule)
+    ok = _edit(PAPER_PLAN, "(improve-distress c1) [10.000]", "(improve-distress c1) [0.9995]")
+    ok = ok.replace("350.011: (improve-distress c3) [20.000]", "341.011: (improve-distress c3) [29.000]")
+    ok_result = validate(*paper, ok)
+    assert ok_result.kind != "duration", ok_result.failure
+
+
+def test_without_comfort_the_task_may_not_go_on(paper):
+    # c3's pleasure drifts below 0 without improve-distress: the last tidy may not start,
+    # because every child must be non-negative; 1 s of comfort is just enough
+    bad = _edit(PAPER_PLAN, "350.011: (improve-distress c3) [20.000]\n", "")
+    _fails(validate(*paper, bad), "condition", "tidy kenny toy3", "(pleasure c3)")
+    short = _edit(PAPER_PLAN, "(improve-distress c3) [20.000]", "(improve-distress c3) [1.000]")
+    assert validate(*paper, short).valid
+
+
+def test_simultaneous_social_actions_interfere(paper):
+    # both read and delete not_busy in one happening: VAL's mutex violation
+    bad = _edit(PAPER_PLAN, "350.011: (improve-distress c3)", "340.010: (improve-distress c3)")
+    _fails(validate(*paper, bad), "mutex", "improve-distress c1", "improve-distress c3", "(not_busy)")
+
+
+def test_unknown_action_wrong_type_and_arity(paper):
+    _fails(validate(*paper, "0.000: (fly kenny a b) [1.000]"), "step", "unknown action 'fly'")
+    _fails(validate(*paper, "0.000: (move kenny kenny_wp) [10.000]"), "step", "takes 3 arguments")
+    _fails(validate(*paper, "0.000: (move c1 kenny_wp toy1_wp) [10.000]"), "step", "'c1' is not of type robot")
+    _fails(validate(*paper, "0.000: (move kenny kenny_wp toy1_wp)"), "step", "without [duration]")
+
+
+def test_zeno_plan_and_broken_invariant(zeno):
+    result = validate(*zeno, ZENO_PLAN)
+    assert result.valid, result.failure
+    assert result.makespan == pytest.approx(4.326)
+    assert result.values[("fuel", "plane1")] == pytest.approx(3956 - 678 * 4)
+    # flying away while person1 is still getting off: debark's over-all (at plane1 city0)
+    bad = _edit(ZENO_PLAN, "0.902: (fly", "0.500: (fly")
+    _fails(validate(*zeno, bad), "invariant", "debark person1 plane1 city0", "(at plane1 city0)")
+
+
+def test_zeno_numeric_condition_and_fluent_duration(zeno):
+    no_fuel = ZENO_PLAN + "4.327: (fly plane1 city1 city2) [4.091]\n"
+    _fails(validate(*zeno, no_fuel), "condition", "(fuel plane1)", "1244")
+    refuel = ZENO_PLAN + "4.327: (refuel plane1 city1) [3.000]\n"  # (10232-1244)/2904 = 3.095
+    _fails(validate(*zeno, refuel), "duration", "refuel plane1 city1")
+    refuel_ok = ZENO_PLAN + "4.327: (refuel plane1 city1) [3.095]\n"
+    result = validate(*zeno, refuel_ok)
+    assert result.valid, result.failure
+    assert result.values[("fuel", "plane1")] == pytest.approx(10232)
+
+
+def test_satellite_two_turns_at_once_are_mutex(pddl_bench_root):
+    domain, problem = _ipc(pddl_bench_root, "satellite-time-simple-automatic", 1)
+    sat, here = next(a.args for a in problem.init_atoms if a.predicate == "pointing")
+    plan = (f"0.000: (turn_to {sat} star0 {here}) [5.000]\n"
+            f"0.000: (turn_to {sat} star5 {here}) [5.000]\n")
+    _fails(validate(domain, problem, plan), "mutex", f"(pointing {sat} {here})")
+    # alone, the first turn is fine (the plan then misses its goal)
+    one = plan.splitlines()[0] + "\n"
+    _fails(validate(domain, problem, one), "goal", "(have_image")
+
+
+def test_read_plan_reports_the_bad_line():
+    from planner.pddl import PDDLError
+
+    with pytest.raises(PDDLError, match=r"p.plan:2:1"):
+        read_plan("0.0: (a b) [1]\nnot a step\n", "p.plan")
+    assert read_plan("; comment\n\n1.5: (A B) [2]\n")[0].args == ("b",)
+
+
+def test_command_exit_codes(tmp_path, capsys):
+    good, bad, broken = tmp_path / "good.plan", tmp_path / "bad.plan", tmp_path / "broken.plan"
+    good.write_text(PAPER_PLAN)
+    bad.write_text(PAPER_PLAN.replace("10.001: (classify", "5.000: (classify"))
+    broken.write_text("this is not a plan\n")
+    d, p = str(SQUIRREL / "domain.pddl"), str(SQUIRREL / "problem.pddl")
+    assert main([d, p, str(good)]) == 0
+    assert "valid makespan 540.016" in capsys.readouterr().out
+    assert main([d, p, str(bad)]) == 1
+    assert "(not_busy)" in capsys.readouterr().out
+    assert main([d, p, str(broken)]) == 2
+    assert "broken.plan:1:1" in capsys.readouterr().err
+    assert main([d, p, str(tmp_path / "missing.plan")]) == 2
