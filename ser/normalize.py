@@ -1,0 +1,150 @@
+"""Feature statistics: global, per corpus, per speaker and per stream (numpy only).
+
+Across corpora and microphones the same emotion lands in very different
+feature ranges, so every feature is z-normalised before the model sees it.
+The statistics come from one of four groupings:
+
+- ``global``: one mean/std over all training frames (stored in the model);
+- ``corpus``: one per corpus (training and evaluation on labelled corpora);
+- ``speaker``: one per speaker, unsupervised (no labels used), grouped on the
+  manifest's ``speaker`` column;
+- per stream: :class:`StreamNormalizer` keeps running statistics of one
+  microphone (one child) in deployment, the online form of ``speaker``.
+
+Only active frames count (those within :data:`ACTIVE_RANGE_DB` of the
+utterance's loud frames), so leading silence does not shift the statistics.
+
+Speakers who only ever show one arousal class are the trap of per-speaker
+normalisation: subtracting their own mean erases part of what sets them apart.
+Two guards, both configurable: group statistics are shrunk towards the global
+ones with a prior of ``prior_frames`` frames (so small groups and young
+streams stay close to the global scale), and ``mean_weight`` < 1 removes only
+part of the group's mean offset from the global mean while still equalising
+scale (the group's std is always used).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from ser.features import FEATURE_NAMES
+
+ACTIVE_RANGE_DB = 35.0
+STD_FLOOR = 1e-3
+_ENERGY = FEATURE_NAMES.index("log_energy")
+
+
+def active_mask(x: np.ndarray) -> np.ndarray:
+    """Frames whose energy is within ACTIVE_RANGE_DB of the 95th-percentile frame."""
+    if len(x) == 0:
+        return np.zeros(0, dtype=bool)
+    energy = x[:, _ENERGY]
+    return energy >= np.percentile(energy, 95) - ACTIVE_RANGE_DB
+
+
+@dataclass(frozen=True)
+class Stats:
+    """Per-feature mean and standard deviation (float64) and the frames behind them."""
+
+    mean: np.ndarray
+    std: np.ndarray
+    count: float
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """z-normalised float32 copy of ``x``."""
+        return ((x - self.mean) / self.std).astype(np.float32)
+
+
+class RunningStats:
+    """Count, sum and sum of squares in float64: exact, mergeable, streamable."""
+
+    def __init__(self, dim: int):
+        self.n = 0.0
+        self.s = np.zeros(dim, dtype=np.float64)
+        self.ss = np.zeros(dim, dtype=np.float64)
+
+    def update(self, x: np.ndarray, active_only: bool = True) -> RunningStats:
+        x = np.asarray(x, dtype=np.float64)
+        if active_only:
+            x = x[active_mask(x)]
+        self.n += len(x)
+        self.s += x.sum(axis=0)
+        self.ss += np.einsum("ij,ij->j", x, x)
+        return self
+
+    def merge(self, other: RunningStats) -> RunningStats:
+        self.n += other.n
+        self.s += other.s
+        self.ss += other.ss
+        return self
+
+    def stats(self, prior: Stats | None = None, prior_frames: float = 0.0,
+              mean_weight: float = 1.0) -> Stats:
+        """Mean/std, shrunk towards ``prior`` by ``prior_frames`` pseudo-frames."""
+        n, s, ss = self.n, self.s.copy(), self.ss.copy()
+        if prior is not None and prior_frames > 0:
+            s += prior_frames * prior.mean
+            ss += prior_frames * (prior.std**2 + prior.mean**2)
+            n += prior_frames
+        if n <= 0:
+            if prior is None:
+                raise ValueError("no frames and no prior: cannot compute statistics")
+            return prior
+        mean = s / n
+        std = np.sqrt(np.maximum(ss / n - mean**2, 0.0))
+        std = np.maximum(std, STD_FLOOR)
+        if prior is not None and mean_weight < 1.0:
+            mean = prior.mean + mean_weight * (mean - prior.mean)
+        return Stats(mean, std, float(self.n))
+
+
+def fit(features: Iterable[np.ndarray]) -> Stats:
+    """Global statistics of many utterances' frames."""
+    features = list(features)
+    rs = RunningStats(features[0].shape[1])
+    for x in features:
+        rs.update(x)
+    return rs.stats()
+
+
+def fit_groups(features: Sequence[np.ndarray], groups: Sequence[Hashable],
+               prior: Stats | None = None, prior_frames: float = 0.0,
+               mean_weight: float = 1.0) -> dict[Hashable, Stats]:
+    """Statistics per group (speaker or corpus), unsupervised: labels are never read."""
+    running: dict[Hashable, RunningStats] = {}
+    for x, g in zip(features, groups, strict=True):
+        running.setdefault(g, RunningStats(x.shape[1])).update(x)
+    return {g: r.stats(prior, prior_frames, mean_weight) for g, r in running.items()}
+
+
+def normalize_grouped(features: Sequence[np.ndarray], groups: Sequence[Hashable],
+                      prior: Stats | None = None, prior_frames: float = 0.0,
+                      mean_weight: float = 1.0) -> list[np.ndarray]:
+    """Each utterance z-normalised with its group's statistics."""
+    table = fit_groups(features, groups, prior, prior_frames, mean_weight)
+    return [table[g].apply(x) for x, g in zip(features, groups, strict=True)]
+
+
+class StreamNormalizer:
+    """Running statistics of one stream (one child's microphone), primed by a prior.
+
+    ``push(x)`` adds the utterance's frames to the stream's statistics and
+    returns it normalised with them, so even the first utterance is scaled by
+    (mostly) the prior and the stream adapts as it speaks.
+    """
+
+    def __init__(self, prior: Stats, prior_frames: float = 3000.0, mean_weight: float = 1.0):
+        self.prior = prior
+        self.prior_frames = float(prior_frames)
+        self.mean_weight = float(mean_weight)
+        self.running = RunningStats(len(prior.mean))
+
+    def stats(self) -> Stats:
+        return self.running.stats(self.prior, self.prior_frames, self.mean_weight)
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        self.running.update(x)
+        return self.stats().apply(x)

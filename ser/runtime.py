@@ -1,0 +1,202 @@
+"""Numpy inference of the exported multi-task LSTM: no torch at run time.
+
+:class:`ArousalModel` loads the ``.npz`` written by :mod:`ser.export` (format
+documented there; ``allow_pickle=False``) and runs the same computation as
+:class:`ser.model.MultiTaskLSTM` in float32: normalise frames, clip, average
+groups of ``decimate`` frames into one LSTM step, two LSTM layers, masked
+pooling, heads, temperature-scaled softmax for arousal.
+
+Utterances are sorted by length and run in padded batches, so a 10-minute
+file of a few hundred utterances costs a few dozen matrix products per step.
+Padding sits after the last real step: a forward LSTM's real outputs do not
+depend on it, and pooling masks it out.
+
+:func:`prepare` (normalise, clip, decimate) is the single definition of the
+model's input that training also uses.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ser.errors import InputError
+from ser.normalize import Stats, StreamNormalizer
+
+FORMAT = "ser-arousal-lstm/1"
+DEFAULT_MODEL = Path(__file__).resolve().parent / "assets" / "arousal_default.npz"
+
+
+def decimate(x: np.ndarray, factor: int) -> np.ndarray:
+    """Average consecutive groups of ``factor`` frames (the last group may be shorter)."""
+    if factor <= 1:
+        return np.ascontiguousarray(x, dtype=np.float32)
+    n, d = x.shape
+    steps = -(-n // factor)
+    padded = np.zeros((steps * factor, d), dtype=np.float32)
+    padded[:n] = x
+    sums = padded.reshape(steps, factor, d).sum(axis=1)
+    counts = np.full(steps, factor, dtype=np.float32)
+    counts[-1] = n - (steps - 1) * factor
+    return sums / counts[:, None]
+
+
+def prepare(features: np.ndarray, stats: Stats, decimate_by: int, clip: float) -> np.ndarray:
+    """Model input of one utterance: z-normalised, clipped to +-clip, decimated in time."""
+    if features.ndim != 2 or features.shape[1] != len(stats.mean):
+        raise ValueError(f"features of shape {features.shape}, model expects (n, {len(stats.mean)})")
+    if len(features) == 0:
+        features = np.zeros((1, features.shape[1]), dtype=np.float32)
+        z = features
+    else:
+        z = stats.apply(features)
+    np.clip(z, -clip, clip, out=z)
+    return decimate(z, decimate_by)
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * x))
+
+
+def _softmax(x: np.ndarray) -> np.ndarray:
+    e = np.exp(x - x.max(axis=-1, keepdims=True))
+    return e / e.sum(axis=-1, keepdims=True)
+
+
+class ArousalModel:
+    """The exported model: ``predict(features_list)`` gives P(low), P(high) per utterance."""
+
+    def __init__(self, config: dict, weights: dict[str, np.ndarray], source: str = "<memory>"):
+        self.config = config
+        self.source = source
+        self.w = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()
+                  if not k.startswith("norm.")}
+        self.stats = Stats(np.asarray(weights["norm.mean"], np.float64),
+                           np.asarray(weights["norm.std"], np.float64),
+                           float(config.get("norm_count", 0.0)))
+        self.hidden = int(config["hidden"])
+        self.layers = int(config["layers"])
+        self.pooling = config["pooling"]
+        self.decimate = int(config["decimate"])
+        self.clip = float(config["clip"])
+        self.temperature = float(config.get("temperature", 1.0))
+        self.heads = dict(config["heads"])
+        self.classes = tuple(self.heads["arousal"])
+        norm = config.get("normalization", {})
+        self.prior_frames = float(norm.get("prior_frames", 3000.0))
+        self.mean_weight = float(norm.get("mean_weight", 1.0))
+        self.adapt_default = norm.get("adapt", "speaker")
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> ArousalModel:
+        """Read an exported ``.npz``; the default is the shipped model."""
+        path = Path(path) if path is not None else DEFAULT_MODEL
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise InputError(path, "model file not found") from None
+        except (ValueError, OSError) as exc:
+            raise InputError(path, f"not a readable .npz model ({exc})") from None
+        if "format" not in arrays or str(arrays["format"]) != FORMAT:
+            raise InputError(path, f"not a {FORMAT} model")
+        try:
+            config = json.loads(str(arrays.pop("config")))
+            arrays.pop("format")
+            return cls(config, arrays, str(path))
+        except (KeyError, ValueError, TypeError) as exc:
+            raise InputError(path, f"model file is incomplete or inconsistent ({exc})") from None
+
+    @property
+    def feature_names(self) -> list[str]:
+        return list(self.config["feature_names"])
+
+    def normalizer(self) -> StreamNormalizer:
+        """Fresh per-stream statistics (one per microphone), primed with the global ones."""
+        return StreamNormalizer(self.stats, self.prior_frames, self.mean_weight)
+
+    def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
+        return prepare(features, stats or self.stats, self.decimate, self.clip)
+
+    # -- forward -----------------------------------------------------------
+
+    def _lstm(self, x: np.ndarray) -> np.ndarray:
+        """x (B, T, D) -> top-layer outputs (B, T, H)."""
+        b, t, _ = x.shape
+        h_dim = self.hidden
+        out = x
+        for layer in range(self.layers):
+            w_ih = self.w[f"lstm.{layer}.w_ih"]
+            w_hh_t = self.w[f"lstm.{layer}.w_hh"].T.copy()
+            pre = out @ w_ih.T + self.w[f"lstm.{layer}.b"]
+            h = np.zeros((b, h_dim), np.float32)
+            c = np.zeros((b, h_dim), np.float32)
+            seq = np.empty((b, t, h_dim), np.float32)
+            for step in range(t):
+                g = pre[:, step] + h @ w_hh_t
+                i = _sigmoid(g[:, :h_dim])
+                f = _sigmoid(g[:, h_dim : 2 * h_dim])
+                cell = np.tanh(g[:, 2 * h_dim : 3 * h_dim])
+                o = _sigmoid(g[:, 3 * h_dim :])
+                c = f * c + i * cell
+                h = o * np.tanh(c)
+                seq[:, step] = h
+            out = seq
+        return out
+
+    def _pool(self, h: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        if self.pooling == "mean":
+            m = mask[..., None].astype(np.float32)
+            return (h * m).sum(axis=1) / np.maximum(m.sum(axis=1), 1.0)
+        if self.pooling == "attention":
+            e = np.tanh(h @ self.w["att.w"].T + self.w["att.b"]) @ self.w["att.v"]
+            e = np.where(mask, e, -np.inf)
+            a = _softmax(e)
+            return np.einsum("bt,bth->bh", a, h)
+        raise ValueError(f"unknown pooling {self.pooling!r}")
+
+    def forward(self, inputs: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
+        """Head outputs for prepared inputs, in input order: arousal probabilities
+        (temperature-scaled), other classifier heads' probabilities, naturalness score."""
+        n = len(inputs)
+        out = {name: np.zeros((n, k if isinstance(k, int) else len(k)), np.float32)
+               for name, k in self.heads.items()}
+        if n == 0:
+            return out
+        order = np.argsort([len(x) for x in inputs], kind="stable")
+        batch = int(self.config.get("batch", 64))
+        for start in range(0, n, batch):
+            idx = order[start : start + batch]
+            lengths = np.array([len(inputs[i]) for i in idx])
+            x = np.zeros((len(idx), lengths.max(), inputs[idx[0]].shape[1]), np.float32)
+            for row, i in enumerate(idx):
+                x[row, : lengths[row]] = inputs[i]
+            mask = np.arange(lengths.max())[None, :] < lengths[:, None]
+            pooled = self._pool(self._lstm(x), mask)
+            for name, k in self.heads.items():
+                logits = pooled @ self.w[f"head.{name}.w"].T + self.w[f"head.{name}.b"]
+                if name == "arousal":
+                    out[name][idx] = _softmax(logits / self.temperature)
+                elif isinstance(k, int):  # scalar score head (naturalness)
+                    out[name][idx] = _sigmoid(logits)
+                else:
+                    out[name][idx] = _softmax(logits)
+        return out
+
+    def predict(self, features_list: Sequence[np.ndarray],
+                stats: Stats | Sequence[Stats] | None = None) -> np.ndarray:
+        """P(class) per utterance, shape (n, 2), columns in ``self.classes`` order
+        (low, high). ``stats``: None uses the model's global statistics; one
+        Stats for all utterances, or one per utterance (speaker / stream)."""
+        if stats is None or isinstance(stats, Stats):
+            per = [stats] * len(features_list)
+        else:
+            per = list(stats)
+        inputs = [self.prepare(f, s) for f, s in zip(features_list, per, strict=True)]
+        return self.forward(inputs)["arousal"]
+
+    def p_high(self, features_list: Sequence[np.ndarray], stats=None) -> np.ndarray:
+        return self.predict(features_list, stats)[:, self.classes.index("high")]

@@ -1,0 +1,116 @@
+"""Frame descriptors: shapes, determinism, pitch against known tones and librosa's YIN."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ser import features as F
+
+SR = F.SR
+
+
+def tone(f0: float, seconds: float = 1.0, amp: float = 0.3) -> np.ndarray:
+    t = np.arange(int(seconds * SR)) / SR
+    y = sum(np.sin(2 * np.pi * k * f0 * t) / k for k in range(1, 6))
+    return (amp * y / np.max(np.abs(y))).astype(np.float32)
+
+
+def test_shape_names_and_determinism():
+    y = tone(200.0, 1.23)
+    x = F.extract(y)
+    assert x.dtype == np.float32
+    assert x.shape == (F.n_frames_for(len(y)), F.N_FEATURES)
+    assert len(F.FEATURE_NAMES) == F.N_FEATURES == 52
+    assert np.array_equal(x, F.extract(y.copy()))
+    assert np.all(np.isfinite(x))
+
+
+@pytest.mark.parametrize("n", [0, 1, 100, 399, 401])
+def test_short_inputs(n):
+    x = F.extract(np.zeros(n, np.float32) + 0.01)
+    assert x.shape[0] == F.n_frames_for(n) >= 1
+    assert np.all(np.isfinite(x))
+
+
+def test_rejects_wrong_rate_and_stereo():
+    with pytest.raises(ValueError):
+        F.extract(np.zeros(1000, np.float32), sr=22050)
+    with pytest.raises(ValueError):
+        F.extract(np.zeros((1000, 2), np.float32))
+
+
+@pytest.mark.parametrize("f0", [70.0, 120.0, 220.0, 450.0])
+def test_pitch_of_harmonic_tone(f0):
+    x = F.extract(tone(f0))
+    est = 27.5 * 2 ** (x[10:-10, F.FEATURE_NAMES.index("f0_semitone")] / 12)
+    assert np.median(np.abs(est - f0) / f0) < 0.01
+    assert np.median(x[10:-10, F.FEATURE_NAMES.index("voicing")]) > 0.9
+
+
+def test_noise_is_unvoiced_and_silence_quiet():
+    rng = np.random.default_rng(0)
+    noise = (0.1 * rng.standard_normal(SR)).astype(np.float32)
+    x = F.extract(noise)
+    assert np.median(x[:, F.FEATURE_NAMES.index("voicing")]) < F.VOICING_THRESHOLD
+    loud = F.extract(tone(150.0, amp=0.5))[:, 0].mean()
+    soft = F.extract(tone(150.0, amp=0.05))[:, 0].mean()
+    assert loud - soft == pytest.approx(20.0, abs=0.5)  # log energy is in dB
+
+
+def test_mfcc_and_centroid_agree_with_librosa():
+    librosa = pytest.importorskip("librosa")
+    rng = np.random.default_rng(1)
+    y = (tone(180.0) + 0.02 * rng.standard_normal(SR)).astype(np.float32)
+    x = F.extract(y)
+    ref = librosa.feature.spectral_centroid(y=y, sr=SR, n_fft=F.N_FFT, hop_length=F.HOP_LENGTH,
+                                            win_length=F.FRAME_LENGTH, center=True)[0] / 1000
+    n = min(len(ref), len(x))
+    mine = x[5 : n - 5, F.FEATURE_NAMES.index("centroid")]
+    assert np.median(np.abs(mine - ref[5 : n - 5])) < 0.05  # kHz
+
+
+def test_pitch_tracks_yin_on_speech(corpora_root):
+    librosa = pytest.importorskip("librosa")
+    sf = pytest.importorskip("soundfile")
+    y, sr = sf.read(corpora_root / "ravdess/Actor_01/03-01-05-02-01-01-01.flac", dtype="float32")
+    x = F.extract(y)
+    yin = librosa.yin(y, fmin=60, fmax=500, sr=sr, frame_length=640, hop_length=F.HOP_LENGTH)
+    n = min(len(yin), len(x))
+    est = 27.5 * 2 ** (x[:n, F.FEATURE_NAMES.index("f0_semitone")] / 12)
+    voiced = x[:n, F.FEATURE_NAMES.index("voicing")] > 0.7
+    assert voiced.mean() > 0.2
+    rel = np.abs(est[voiced] - yin[:n][voiced]) / yin[:n][voiced]
+    assert np.median(rel) < 0.02 and np.mean(rel < 0.05) > 0.85
+
+
+def test_deltas_of_a_ramp_are_its_slope():
+    ramp = np.arange(20, dtype=np.float32)[:, None] * np.array([[1.0, -2.0]], np.float32)
+    d = F.deltas(ramp)
+    assert np.allclose(d[3:-3], [[1.0, -2.0]])
+
+
+def test_import_is_numpy_only():
+    code = ("import sys, ser.features, ser.runtime; "
+            "bad = [m for m in ('torch', 'scipy', 'librosa', 'sklearn') if m in sys.modules]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_cache_roundtrip_and_errors(tmp_path):
+    sf = pytest.importorskip("soundfile")
+    good = tmp_path / "a.wav"
+    sf.write(good, tone(150.0, 0.5), SR)
+    bad = tmp_path / "b.wav"
+    bad.write_bytes(b"not audio")
+    cache = F.FeatureCache(tmp_path / "cache")
+    feats, errors = cache.get([good, bad], name="t")
+    assert feats[0].shape == (F.n_frames_for(SR // 2), F.N_FEATURES)
+    assert feats[1] is None and errors[0] is None and "b.wav" in errors[1]
+    again, errors2 = cache.get([good, bad], name="t")
+    assert np.array_equal(again[0], feats[0]) and errors2 == errors
+    assert len(list((tmp_path / "cache").glob("*.npz"))) == 1

@@ -1,0 +1,101 @@
+"""The numpy runtime equals torch within 1e-5; the .npz loads without pickle."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from ser import features as F
+from ser.errors import InputError
+from ser.normalize import Stats
+from ser.runtime import DEFAULT_MODEL, ArousalModel, decimate, prepare
+
+torch = pytest.importorskip("torch")
+
+from ser.export import export  # noqa: E402
+from ser.model import MultiTaskLSTM  # noqa: E402
+
+D = F.N_FEATURES
+
+
+def torch_probs(model, feats, stats, dec, clip, temperature):
+    inputs = [prepare(f, stats, dec, clip) for f in feats]
+    lengths = torch.tensor([len(x) for x in inputs])
+    x = torch.zeros(len(inputs), int(lengths.max()), D)
+    for i, z in enumerate(inputs):
+        x[i, : len(z)] = torch.from_numpy(z)
+    with torch.no_grad():
+        out = model(x, lengths)
+    return torch.softmax(out["arousal"] / temperature, 1).numpy(), out
+
+
+@pytest.mark.parametrize("pooling", ["mean", "attention"])
+def test_export_matches_torch(tmp_path, pooling):
+    torch.manual_seed(0)
+    model = MultiTaskLSTM(D, pooling=pooling).eval()
+    rng = np.random.default_rng(0)
+    stats = Stats(rng.normal(size=D), rng.uniform(0.5, 2, size=D), 100.0)
+    path = export(model, tmp_path / "m.npz", stats, decimate=4, clip=6.0, temperature=1.3)
+    rt = ArousalModel.load(path)
+    feats = [rng.normal(size=(n, D)).astype(np.float32) * 2 for n in (1, 3, 37, 250, 120, 8)]
+    got = rt.predict(feats)
+    want, out = torch_probs(model, feats, stats, 4, 6.0, 1.3)
+    assert np.abs(got - want).max() < 1e-5
+    heads = rt.forward([rt.prepare(f) for f in feats])
+    gender = torch.softmax(out["gender"], 1).numpy()
+    assert np.abs(heads["gender"] - gender).max() < 1e-5
+    assert np.abs(heads["naturalness"][:, 0] - torch.sigmoid(out["naturalness"][:, 0]).numpy()).max() < 1e-5
+    assert np.allclose(rt.p_high(feats), got[:, 1])
+    # batching must not change results: one at a time gives the same numbers
+    single = np.concatenate([rt.predict([f]) for f in feats])
+    assert np.abs(single - got).max() < 1e-6
+
+
+def test_per_utterance_stats(tmp_path):
+    torch.manual_seed(1)
+    model = MultiTaskLSTM(D, tasks=("arousal",)).eval()
+    stats = Stats(np.zeros(D), np.ones(D), 1.0)
+    rt = ArousalModel.load(export(model, tmp_path / "m.npz", stats, 2, 8.0))
+    f = np.random.default_rng(1).normal(size=(50, D)).astype(np.float32)
+    shifted = Stats(np.full(D, 0.5), np.ones(D), 1.0)
+    a = rt.predict([f, f], stats=[stats, shifted])
+    assert np.allclose(a[0], rt.predict([f])[0]) and not np.allclose(a[0], a[1])
+    assert np.allclose(a[1], rt.predict([f - 0.5])[0], atol=1e-6)
+
+
+def test_decimate():
+    x = np.arange(10, dtype=np.float32)[:, None]
+    assert decimate(x, 4)[:, 0].tolist() == [1.5, 5.5, 8.5]
+    assert decimate(x, 1).shape == (10, 1)
+
+
+def test_load_rejects_bad_files(tmp_path):
+    with pytest.raises(InputError, match="not found"):
+        ArousalModel.load(tmp_path / "missing.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"hello")
+    with pytest.raises(InputError):
+        ArousalModel.load(junk)
+    other = tmp_path / "other.npz"
+    np.savez(other, a=np.zeros(3))
+    with pytest.raises(InputError, match="not a"):
+        ArousalModel.load(other)
+    pickled = tmp_path / "pickled.npz"
+    np.savez(pickled, format=np.array("ser-arousal-lstm/1"), config=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(InputError):
+        ArousalModel.load(pickled)
+
+
+def test_shipped_model_loads():
+    if not DEFAULT_MODEL.exists():
+        pytest.fail("the shipped model ser/assets/arousal_default.npz is missing")
+    rt = ArousalModel.load()
+    assert rt.feature_names == list(F.FEATURE_NAMES)
+    assert rt.config["feature_version"] == F.VERSION
+    assert rt.config["hidden"] == 128 and rt.config["layers"] == 2
+    y = np.random.default_rng(0).normal(0, 0.05, F.SR).astype(np.float32)
+    p = rt.predict([F.extract(y)])
+    assert p.shape == (1, 2) and np.isclose(p.sum(), 1.0, atol=1e-5)
+    json.dumps(rt.config)
