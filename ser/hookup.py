@@ -193,19 +193,21 @@ class SessionResult:
     log: EventLog
 
 
-def build_model(domain: str | Path, problem: str | Path, time_limit: float = 1.0):
+def build_model(domain: str | Path, problem: str | Path, time_limit: float = 1.0,
+                seed: int = 0):
     """The planning model of a domain/problem pair (PDDL errors name file:line:col)."""
     from planner.loop.pddl_model import PddlModel
 
     return PddlModel.from_files(domain, problem, safe_actions=SAFE_ACTIONS,
-                                time_limit=time_limit)
+                                time_limit=time_limit, seed=seed)
 
 
 def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                 log: EventLog | None = None, failures: Sequence[str] = (),
                 config: LoopConfig | None = None, recognizer=None,
                 source_factory: Callable | None = None,
-                filter_config: FilterConfig | None = None) -> SessionResult:
+                filter_config: FilterConfig | None = None,
+                meta: Mapping[str, object] | None = None) -> SessionResult:
     """Replay each child's microphone file through the recogniser into the planning loop."""
     state = model.initial_state()
     for child in mics:
@@ -233,6 +235,6 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                for child, path in sorted(mics.items())]
     log = log or EventLog()
     loop = Loop(model, make_clock(speed), log, sensors, config or LoopConfig(tick=CHUNK_SECONDS),
-                specs)
+                specs, meta=meta)
     summary = loop.run()
     return SessionResult(summary, summary["children"], loop, log)

@@ -53,8 +53,10 @@ class Loop:
     """Executes a model's plans on a clock, fed by sensors; see the module docstring."""
 
     def __init__(self, model: Model, clock, log: EventLog, sensors: Sequence[Sensor] = (),
-                 config: LoopConfig | None = None, failures: Sequence[FailureSpec] = ()):
+                 config: LoopConfig | None = None, failures: Sequence[FailureSpec] = (),
+                 meta: dict | None = None):
         self.model = model
+        self.meta = dict(meta or {})
         self.clock = clock
         self.log = log
         self.sensors = list(sensors)
@@ -117,7 +119,7 @@ class Loop:
     def run(self) -> dict:
         """Execute until done, ``max_time`` or interruption; returns the summary."""
         try:
-            self.log.emit(0.0, "start", children=[s.child for s in self.sensors],
+            self.log.emit(0.0, "start", **self.meta, children=[s.child for s in self.sensors],
                           threshold=self.config.threshold, tick=self.config.tick,
                           fluents={" ".join(k): v for k, v in sorted(self.state.fluents.items())})
             self._replan(0.0, "initial")

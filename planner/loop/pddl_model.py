@@ -28,12 +28,13 @@ class PddlModel:
     """
 
     def __init__(self, task: T.Task, safe_actions: Sequence[str] = (), time_limit: float = 1.0,
-                 safe_duration: float = 10.0, first_plan: bool = True):
+                 safe_duration: float = 10.0, first_plan: bool = True, seed: int = 0):
         self.task = task
         self.safe_actions = tuple(safe_actions)
         self.time_limit = time_limit
         self.safe_duration = safe_duration
         self.first_plan = first_plan
+        self.seed = seed
         self._goal = task.goal
 
     @classmethod
@@ -103,23 +104,30 @@ class PddlModel:
     def plan(self, state: WorldState, running: Sequence[Step], goal: object,
              now: float) -> list[Step]:
         from planner import search
+        from planner.state import Running, State
 
         task = self.task if goal is self.task.goal else dataclasses.replace(self.task, goal=goal)
-        atoms, values = self._ids(state)
-        mid = search.State.mid_execution(
-            task, atoms, values, now,
-            [(self.action(r), r.start, r.duration) for r in running])
-        result = search.plan(task, state=mid, time_limit=self.time_limit,
-                             anytime=not self.first_plan)
-        if result is None or getattr(result, "status", "solved") != "solved":
-            raise NoPlan(getattr(result, "status", "unsolvable") if result else "unsolvable")
-        return [Step(float(s.start), s.action.name, tuple(s.action.args), float(s.duration))
+        mid = State(now, frozenset(state.atoms), dict(state.fluents),
+                    tuple(Running(r.name, r.args, r.start, r.duration) for r in running))
+        kwargs = {"state": mid, "time_limit": self.time_limit}
+        if self.first_plan:
+            kwargs["anytime"] = False
+        try:
+            result = search.plan(task, **kwargs)
+        except TimeoutError as exc:
+            raise NoPlan("timeout", str(exc)) from None
+        if result is None:
+            raise NoPlan("unsolvable")
+        status = result.stats.get("status", "solved") if hasattr(result, "stats") else "solved"
+        if status not in ("solved", "optimal", "plan"):
+            raise NoPlan(str(status))
+        return [Step(float(s.time), s.name, tuple(s.args), float(s.duration or 0.0))
                 for s in result.steps]
 
     def safe_steps(self, state: WorldState, now: float) -> list[Step]:
         atoms, values = self._ids(state)
         out = []
-        for name in self.safe_actions:
+        for rank, name in enumerate(self.safe_actions):
             for act in self.task.actions:
                 if act.name != name:
                     continue
@@ -129,8 +137,16 @@ class PddlModel:
                 d = min(hi, max(lo, self.safe_duration))
                 if act.start.condition.test(atoms, values, d) and act.invariant.test(
                         *T.apply(act.start.effect, atoms, values, d), d):
-                    out.append(Step(now, act.name, act.args, d))
-        return out
+                    out.append((self._neediness(state, act.args), rank,
+                                Step(now, act.name, act.args, d)))
+        # the child worst off first (lowest P + A + D), then the order of ``safe_actions``
+        return [step for *_, step in sorted(out, key=lambda o: (o[0], o[1], o[2].label))]
+
+    @staticmethod
+    def _neediness(state: WorldState, args: tuple[str, ...]) -> float:
+        pad = [v for (name, *rest), v in state.fluents.items()
+               if tuple(rest) == args[:1] and name in ("pleasure", "arousal", "dominance")]
+        return sum(pad) if pad else float("inf")
 
     # -- messages ---------------------------------------------------------------
     def describe_failure(self, cond: T.Condition, atoms, values, duration: float) -> str:
