@@ -18,6 +18,7 @@ Semantics (those of VAL, the reference validator of the IPC):
   or two increase/decrease of the same fluent, which commute.
 - ``over all`` conditions hold on the open interval: in the state after the
   start happening and after every happening before the end happening.
+- Numeric comparisons allow VAL's slack of 1e-4 (``>`` as ``>=``).
 - Duration constraints are evaluated at the start, with the tolerance:
   ``(= ?duration e)`` within it, ``<=`` / ``>=`` up to it past the bound.
 - The goal must hold in the state after the last happening.
@@ -122,6 +123,20 @@ def _steps_of(plan) -> list[Step]:
 
 # ------------------------------------------------------------------ world model
 
+#: VAL compares numbers with this slack, for ``<`` and ``>`` as for ``<=`` and ``>=``
+#: (``Comparison::evaluateAtPointError``): rounding never decides a plan.
+NUMERIC_SLACK = 0.0001
+
+
+def _compare(op: str, diff: float) -> bool:
+    """``left op right`` given ``diff = left - right``, with VAL's slack."""
+    if op in ("<", "<="):
+        return diff <= NUMERIC_SLACK if op == "<=" else diff < NUMERIC_SLACK
+    if op in (">", ">="):
+        return diff >= -NUMERIC_SLACK if op == ">=" else diff > -NUMERIC_SLACK
+    return -NUMERIC_SLACK < diff < NUMERIC_SLACK
+
+
 
 class _Undefined(Exception):
     """A fluent without a value was read; VAL treats the condition as failed."""
@@ -216,7 +231,7 @@ class _World:
                 a, b = self.value(c.left, env, s), self.value(c.right, env, s)
             except _Undefined:
                 return False
-            return {"<": a < b, "<=": a <= b, "=": a == b, ">=": a >= b, ">": a > b}[c.op]
+            return _compare(c.op, a - b)
         if isinstance(c, ast.Timed):
             return self.holds(c.condition, env, s)
         raise TypeError(f"unsupported condition {c!r}")

@@ -203,3 +203,41 @@ def test_command_exit_codes(tmp_path, capsys):
     assert main([d, p, str(broken)]) == 2
     assert "broken.plan:1:1" in capsys.readouterr().err
     assert main([d, p, str(tmp_path / "missing.plan")]) == 2
+
+
+TINY_DOMAIN = """(define (domain tiny)
+(:requirements :typing :fluents :durative-actions :duration-inequalities :conditional-effects)
+(:types thing)
+(:predicates (on ?x - thing) (lit ?x - thing))
+(:functions (level ?x - thing) (budget))
+(:durative-action fill
+ :parameters (?x - thing)
+ :duration (and (>= ?duration 1) (<= ?duration 5))
+ :condition (and (at start (>= (budget) 1)) (over all (on ?x)))
+ :effect (and (at end (increase (level ?x) (* 2 ?duration)))
+              (at start (scale-down (budget) 2))
+              (forall (?y - thing) (when (at start (on ?y)) (at end (lit ?y))))))
+(:action flip :parameters (?x - thing) :precondition (on ?x)
+ :effect (and (not (on ?x)) (assign (level ?x) 0))))
+"""
+
+
+def _tiny(budget: float):
+    domain = parse_domain(TINY_DOMAIN, "tiny.pddl")
+    problem = parse_problem(f"""(define (problem p) (:domain tiny) (:objects a b - thing)
+      (:init (on a) (= (level a) 1) (= (level b) 0) (= (budget) {budget}))
+      (:goal (and (lit a) (> (level a) 6.99) (not (lit b)))))""", "p.pddl", domain)
+    return domain, problem
+
+
+def test_numeric_slack_scale_forall_when_and_instantaneous_actions():
+    plan = "0.000: (fill a) [3.000]\n"
+    result = validate(*_tiny(0.99995), plan)  # 5e-5 short of the bound: within VAL's slack
+    assert result.valid, result.failure
+    assert result.values[("level", "a")] == pytest.approx(7.0)
+    assert result.values[("budget",)] == pytest.approx(0.99995 / 2)
+    _fails(validate(*_tiny(0.9998), plan), "condition", "(>= (budget) 1)")
+    # an instantaneous action inside fill's interval breaks its over-all (on a)
+    _fails(validate(*_tiny(1), plan + "1.000: (flip a)\n"), "invariant", "(on a)")
+    # after fill, flip assigns the level: the numeric goal then fails
+    _fails(validate(*_tiny(1), plan + "3.001: (flip a)\n"), "goal", "(level a)")
