@@ -15,6 +15,7 @@ whose goal cannot be reached (a goal box that stands nowhere).
 from __future__ import annotations
 
 import argparse
+import math
 import random
 from dataclasses import dataclass
 from pathlib import Path
@@ -274,6 +275,26 @@ def random_child(rng: random.Random) -> tuple[float, float, float]:
 def generate(toys: int, children: int, boxes: int = 1, seed: int = 0,
              unsolvable: bool = False) -> tuple[str, str]:
     """(domain text, problem text) of a random instance; solvable unless ``unsolvable``."""
+    inst = instance(toys, children, boxes, seed, unsolvable)
+    tag = "u" if unsolvable else "s"
+    name = f"squirrel_t{toys}_c{children}_b{boxes}_s{seed}_{tag}"
+    return domain_text(children), problem_text(name, inst.toys, inst.boxes, inst.goal,
+                                               inst.children, inst.box_places)
+
+
+@dataclass
+class Instance:
+    """The parameters of a generated problem, enough to rebuild its texts and a witness plan."""
+
+    toys: list[str]
+    boxes: list[str]
+    goal: dict[str, str]
+    children: dict[str, tuple[float, float, float]]
+    box_places: dict[str, str]
+
+
+def instance(toys: int, children: int, boxes: int = 1, seed: int = 0,
+             unsolvable: bool = False) -> Instance:
     if toys < 1 or boxes < 1 or children < 1:
         raise ValueError("need at least one toy, one box and one child")
     rng = random.Random(seed)
@@ -284,9 +305,55 @@ def generate(toys: int, children: int, boxes: int = 1, seed: int = 0,
     places = {b: f"{b}_wp" for b in box_names}
     if unsolvable:
         del places[goal[toy_names[-1]]]  # the last toy's box stands nowhere: tidy never applies
-    tag = "u" if unsolvable else "s"
-    name = f"squirrel_t{toys}_c{children}_b{boxes}_s{seed}_{tag}"
-    return domain_text(children), problem_text(name, toy_names, box_names, goal, kids, places)
+    return Instance(toy_names, box_names, goal, kids, places)
+
+
+def witness_plan(inst: Instance) -> str:
+    """The constructive plan of README's solvability argument, in IPC format.
+
+    Toy after toy: move, classify, pickup, move, tidy; before each task action every
+    child with negative pleasure is repaired by the strategy its emotion allows
+    (improve-distress, improve-sadness or improve-boredom), just long enough.
+    """
+    pad = {c: list(v) for c, v in inst.children.items()}
+    lines: list[str] = []
+    t = 0.0
+
+    def emit(text: str, duration: float) -> None:
+        nonlocal t
+        lines.append(f"{t:.3f}: {text} [{duration:.3f}]")
+        t = round(t + duration + 0.001, 6)
+
+    def repair() -> None:
+        for c, (p, a, d) in pad.items():
+            if p >= 0.0005:
+                continue
+            need = 0.01 - p  # lift pleasure to 0.01, above VAL's slack
+            if d >= HIGH:
+                name = "improve-distress" if a >= HIGH else "improve-sadness"
+                dur = max(SOCIAL_MIN, math.ceil(need / RATE["++"]))
+                pad[c] = [p + RATE["++"] * dur, a - (RATE["--"] * dur if a >= HIGH else 0), d]
+            else:
+                name, dur = "improve-boredom", max(SOCIAL_MIN, math.ceil(need / RATE["+"]))
+                pad[c] = [p + 0.01 * dur, a + 0.01 * dur, d + 0.01 * dur]
+            emit(f"({name} {c})", dur)
+
+    def task(text: str, name: str) -> None:
+        repair()
+        emit(text, TASK_DURATIONS[name])
+        for v in pad.values():
+            v[0] -= TASK_PLEASURE_RATE * TASK_DURATIONS[name]
+
+    here = "kenny_wp"
+    for toy in inst.toys:
+        box = inst.goal[toy]
+        task(f"(move kenny {here} {toy}_wp)", "move")
+        task(f"(classify kenny {toy} {toy}_wp)", "classify")
+        task(f"(pickup kenny {toy} {toy}_wp)", "pickup")
+        task(f"(move kenny {toy}_wp {box}_wp)", "move")
+        task(f"(tidy kenny {toy} {box} {box}_wp)", "tidy")
+        here = f"{box}_wp"
+    return "\n".join(lines) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
