@@ -222,9 +222,9 @@ def test_no_plan_and_no_safe_action_waits_and_retries():
     model.safe_steps = lambda state, now: []
     loop, log, summary = run(model, retry=4.0)
     waits = [e for e in types(log, "no_plan") if e["then"] == "wait"]
-    assert len(waits) == 2 and waits[1]["t"] == 4.0
+    assert len(waits) == 2 and waits[1]["t"] == 4.0 and waits[1]["retry_at"] == 12.0
     assert summary["replans"]["retry"] == 2 and summary["completed"]
-    assert types(log, "dispatch")[0]["t"] == 8.0
+    assert types(log, "dispatch")[0]["t"] == 12.0  # waited 4 s, then 8 s
 
 
 def test_goal_change_replans():
@@ -243,8 +243,8 @@ def test_stream_lost_keeps_the_last_estimate_and_decays_its_confidence():
     sensor = ScriptedSensor("c1", [obs(1.0, "c1", 0.3, 0.8), lost(2.0, "c1")], end=2.0)
     loop, log, summary = run(ToyModel(work=60.0), [sensor], half_life=20.0)
     assert types(log, "stream_lost")[0]["child"] == "c1"
-    stale = types(log, "estimate_stale")
-    assert stale and stale[0]["child"] == "c1" and stale[0]["t"] > 30.0
+    stale = types(log, "estimate_stale")  # after two half-lives
+    assert stale and stale[0]["child"] == "c1" and stale[0]["t"] == pytest.approx(41.0)
     assert summary["children"]["c1"]["lost"] and summary["completed"]
 
 

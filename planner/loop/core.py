@@ -42,7 +42,8 @@ class LoopConfig:
     threshold: float = 0.3          # |observed - predicted| that triggers a replan
     watched: tuple[str, ...] = ("arousal",)
     half_life: float = 60.0         # an estimate's confidence halves per this many seconds
-    stale_confidence: float = 0.25  # below this, an estimate is reported stale (once)
+    stale_fraction: float = 0.25    # an estimate is reported stale (once) when its confidence
+                                    # has decayed below this fraction of its value when observed
     retry: float = 5.0              # wait this long before retrying after no plan
     max_time: float = 3600.0        # stop here whatever happens
     bounds: tuple[float, float] = (-1.0, 1.0)
@@ -181,6 +182,11 @@ class Loop:
             candidates.append(self._retry_at)
         if self._goal_changes:
             candidates.append(self._goal_changes[0][0])
+        stale_after = self.config.half_life * math.log2(1.0 / self.config.stale_fraction)
+        pending_stale = [e.t + stale_after for k, e in self.monitor.estimates.items()
+                         if k not in self._stale]
+        if pending_stale and candidates:
+            candidates.append(min(pending_stale))
         return max(self.now, min(candidates)) if candidates else None
 
     def _advance(self, t: float) -> None:
@@ -268,7 +274,7 @@ class Loop:
         for key in sorted(self.monitor.estimates):
             if key in self._stale:
                 continue
-            if self.monitor.confidence(key, t) < self.config.stale_confidence:
+            if self.monitor.decay(key, t) < self.config.stale_fraction + 1e-9:
                 self._stale.add(key)
                 self.log.emit(t, "estimate_stale", key[1], fluent=key[0],
                               belief=self.state.fluents.get(key),

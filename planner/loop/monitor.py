@@ -129,10 +129,14 @@ class Monitor:
         self.estimates[key] = Estimate(t, new, confidence)
         return old, new
 
-    def confidence(self, key: FluentKey, t: float) -> float:
-        """Trust in the last observed value now: halves every ``half_life`` seconds."""
+    def decay(self, key: FluentKey, t: float) -> float:
+        """How much of an observation's weight is left at ``t``: halves every ``half_life``."""
         est = self.estimates.get(key)
         if est is None:
             return 0.0
-        age = max(0.0, t - est.t)
-        return est.confidence * math.pow(0.5, age / self.half_life)
+        return math.pow(0.5, max(0.0, t - est.t) / self.half_life)
+
+    def confidence(self, key: FluentKey, t: float) -> float:
+        """Trust in the last observed value now: its confidence times :meth:`decay`."""
+        est = self.estimates.get(key)
+        return 0.0 if est is None else est.confidence * self.decay(key, t)

@@ -15,8 +15,6 @@ from collections.abc import Sequence
 from planner import task as T
 from planner.loop.model import END, OVER_ALL, START, NoPlan, Step, WorldState
 
-_OPS = {"<": "<", "<=": "<=", ">": ">", ">=": ">=", "=": "="}
-
 
 class PddlModel:
     """A :class:`planner.loop.model.Model` over a :class:`planner.task.Task`.
@@ -35,6 +33,7 @@ class PddlModel:
         self.safe_duration = safe_duration
         self.first_plan = first_plan
         self.seed = seed
+        self.last_stats: dict = {}
         self._goal = task.goal
 
     @classmethod
@@ -109,18 +108,12 @@ class PddlModel:
         task = self.task if goal is self.task.goal else dataclasses.replace(self.task, goal=goal)
         mid = State(now, frozenset(state.atoms), dict(state.fluents),
                     tuple(Running(r.name, r.args, r.start, r.duration) for r in running))
-        kwargs = {"state": mid, "time_limit": self.time_limit}
-        if self.first_plan:
-            kwargs["anytime"] = False
         try:
-            result = search.plan(task, **kwargs)
-        except TimeoutError as exc:
-            raise NoPlan("timeout", str(exc)) from None
-        if result is None:
-            raise NoPlan("unsolvable")
-        status = result.stats.get("status", "solved") if hasattr(result, "stats") else "solved"
-        if status not in ("solved", "optimal", "plan"):
-            raise NoPlan(str(status))
+            result = search.plan(task, state=mid, time_limit=self.time_limit,
+                                 anytime=not self.first_plan)
+        except search.NoPlanError as exc:
+            raise NoPlan(getattr(exc, "reason", "no plan"), str(exc)) from None
+        self.last_stats = dict(getattr(result, "stats", {}) or {})
         return [Step(float(s.time), s.name, tuple(s.args), float(s.duration or 0.0))
                 for s in result.steps]
 
@@ -159,7 +152,12 @@ class PddlModel:
                 return f"(not {self.task.describe_atom(i)})"
         for c in cond.num:
             if not T.holds(c, values, duration):
-                return f"({_OPS.get(c[0], c[0])} {self._expr(c[1], values, duration)} 0)"
+                op, e = c
+                left, right = (e[1], e[2]) if e[0] == "-" else (e, ("c", 0.0))
+                text = f"({op} {self._expr(left, None, duration)} {self._expr(right, None, duration)})"
+                now = [f"{' '.join(self.task.fluents[i])} = {values[i]:.3g}"
+                       for i in sorted(T.fluents_of(e, set()))]
+                return text + (f" [{', '.join(now)}]" if now else "")
         return "condition"
 
     def _expr(self, e, values, duration) -> str:
@@ -167,8 +165,7 @@ class PddlModel:
         if kind == "c":
             return f"{e[1]:g}"
         if kind == "f":
-            name = "(" + " ".join(self.task.fluents[e[1]]) + ")"
-            return f"{name}={values[e[1]]:.3g}"
+            return "(" + " ".join(self.task.fluents[e[1]]) + ")"
         if kind == "d":
             return "?duration" if math.isnan(duration) else f"{duration:g}"
         if kind == "neg":

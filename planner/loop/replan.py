@@ -4,7 +4,7 @@ A new plan starts from the believed state at the current time, with the
 actions still running handed to the planner (their end effects are still to
 come). If the planner finds nothing, the robot does something safe: the first
 applicable safe social action the model offers, or it waits; either way it
-tries again later.
+tries again later, waiting twice as long after each failure in a row.
 """
 
 from __future__ import annotations
@@ -30,9 +30,11 @@ class ReplanResult:
 class Replanner:
     """Calls the model's planner and applies the no-plan policy."""
 
-    def __init__(self, model: Model, retry: float = 5.0):
+    def __init__(self, model: Model, retry: float = 5.0, max_backoff: int = 8):
         self.model = model
         self.retry = retry
+        self.max_backoff = max_backoff
+        self.failures_in_a_row = 0
 
     def replan(self, state: WorldState, running: Sequence[Step], goal: object,
                now: float) -> ReplanResult:
@@ -42,12 +44,16 @@ class Replanner:
             if not steps and not self.model.goal_reached(state, goal) and not running:
                 raise NoPlan("empty", "the planner returned no steps")
             steps = [s if s.start >= now else s.shifted(now - s.start) for s in steps]
+            self.failures_in_a_row = 0
             return ReplanResult("plan", steps, time.perf_counter() - started)
         except NoPlan as exc:
             reason = exc.reason
+        # wait longer after each failure in a row (retry, 2x, 4x, ... up to max_backoff x)
+        wait = self.retry * min(self.max_backoff, 2 ** self.failures_in_a_row)
+        self.failures_in_a_row += 1
         busy_until = max((r.end for r in running), default=now)
         for step in self.model.safe_steps(state, max(now, busy_until)):
             return ReplanResult("fallback", [step], time.perf_counter() - started,
                                 no_plan_reason=reason, retry_at=step.end)
         return ReplanResult("wait", [], time.perf_counter() - started,
-                            no_plan_reason=reason, retry_at=max(now, busy_until) + self.retry)
+                            no_plan_reason=reason, retry_at=max(now, busy_until) + wait)

@@ -45,6 +45,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="|observed - predicted| arousal that triggers a replan (0.3)")
     parser.add_argument("--time-limit", type=float, default=2.0, metavar="S",
                         help="planner time limit per replan (2 s)")
+    parser.add_argument("--max-time", type=float, default=3600.0, metavar="S",
+                        help="stop the loop at S seconds of its clock (3600)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     parser.add_argument("--timing", action="store_true",
                         help="add wall-clock planner times to the log (no longer reproducible)")
@@ -55,8 +57,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("--speed must be 0 or more")
     if not args.demo and not args.mic:
         parser.error("give at least one --mic CHILD=FILE, or --demo")
-    if args.threshold <= 0 or args.time_limit <= 0:
-        parser.error("--threshold and --time-limit must be positive")
+    if args.threshold <= 0 or args.time_limit <= 0 or args.max_time <= 0:
+        parser.error("--threshold, --time-limit and --max-time must be positive")
     return args
 
 
@@ -145,7 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = hookup.run_session(
             model, mics, speed=args.speed, log=log, failures=args.fail,
-            config=LoopConfig(tick=hookup.CHUNK_SECONDS, threshold=args.threshold),
+            config=LoopConfig(tick=hookup.CHUNK_SECONDS, threshold=args.threshold,
+                              max_time=args.max_time),
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
                   "mics": {c: Path(p).name for c, p in sorted(mics.items())},
                   "speed": args.speed})
