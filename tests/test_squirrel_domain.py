@@ -1,0 +1,125 @@
+"""The reconstructed squirrel_emotion domain: it parses, the paper's problem is solved and
+its plan validates, generated problems are solvable by construction (or reported unsolvable)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from planner.domains.squirrel_emotion import generate as gen
+from planner.pddl import ast, parse_domain, parse_problem
+from planner.validate import validate
+
+HERE = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+
+PAPER_ACTIONS = {"move", "classify", "pickup", "tidy", "kid_give", "accommodate-distress",
+                 "improve-distress", "accommodate-sadness", "improve-sadness", "improve-boredom",
+                 "maintain-happiness", "improve-introvert"}
+
+
+@pytest.fixture(scope="module")
+def paper():
+    domain = parse_domain((HERE / "domain.pddl").read_text(), "domain.pddl")
+    return domain, parse_problem((HERE / "problem.pddl").read_text(), "problem.pddl", domain)
+
+
+def _parse(domain_text: str, problem_text: str):
+    domain = parse_domain(domain_text, "generated-domain.pddl")
+    return domain, parse_problem(problem_text, "generated-problem.pddl", domain)
+
+
+def test_files_are_what_the_generator_renders():
+    assert (HERE / "domain.pddl").read_text() == gen.domain_text(3)
+    assert (HERE / "problem.pddl").read_text() == gen.paper_problem_text()
+
+
+def test_domain_has_the_papers_actions_and_problem_its_values(paper):
+    domain, problem = paper
+    assert {a.name for a in domain.actions} == PAPER_ACTIONS
+    assert all(isinstance(a, ast.DurativeAction) for a in domain.actions)
+    social = domain.action("accommodate-distress")
+    assert {(d.op, d.expr.value) for d in social.duration} == {(">=", 1.0), ("<=", 30.0)}
+    values = {(f.name, *f.args): v for f, v in problem.init_fluents.items()}
+    assert values[("pleasure", "c1")] == 0.4 and values[("dominance", "c1")] == 0.45
+    assert values[("arousal", "c3")] == 0.98 and values[("pleasure", "c2")] == 1.0
+    assert {a.args[1] for a in _atoms(problem.goal)} == {"toy1", "toy2", "toy3"}
+
+
+def _atoms(c):
+    if isinstance(c, ast.And):
+        for p in c.parts:
+            yield from _atoms(p)
+    elif isinstance(c, ast.Atom):
+        yield c
+
+
+def test_task_actions_wait_for_every_child(paper):
+    domain, _ = paper
+    gen_domain, _ = _parse(gen.domain_text(5), gen.generate(2, 5)[1])
+    for d, n in ((domain, 3), (gen_domain, 5)):
+        text = repr(d.action("tidy").condition)
+        for c in gen.child_names(n):
+            for f in ("pleasure", "arousal", "dominance"):
+                assert f"FluentRef(name='{f}', args=('{c}',))" in text
+
+
+def test_paper_problem_is_solved_and_the_plan_validates(paper):
+    from planner.ground import ground
+    from planner.search import plan
+
+    result_plan = plan(ground(*paper), time_limit=20)
+    result = validate(*paper, result_plan)
+    assert result.valid, result.failure + "\n" + result_plan.to_ipc()
+    names = [s.name for s in result_plan.steps]
+    assert sum(n in ("tidy",) for n in names) == 3
+    assert any(n not in ("move", "classify", "pickup", "tidy", "kid_give") for n in names), \
+        "the paper's children need at least one social action"
+    assert result.makespan == pytest.approx(result_plan.makespan, abs=1e-6)
+
+
+def test_the_witness_plan_of_the_paper_problem_validates(paper):
+    inst = gen.Instance(["toy1", "toy2", "toy3"], ["box1"], dict.fromkeys(["toy1", "toy2", "toy3"], "box1"),
+                        gen.PAPER_CHILDREN, {"box1": "box1_wp"})
+    result = validate(*paper, gen.witness_plan(inst))
+    assert result.valid, result.failure
+
+
+@pytest.mark.parametrize(("toys", "children", "boxes"), [(1, 1, 1), (3, 3, 1), (6, 4, 2), (12, 5, 3)])
+def test_generated_problems_parse_and_are_solvable_by_construction(toys, children, boxes):
+    for seed in range(5):
+        domain, problem = _parse(*gen.generate(toys, children, boxes, seed))
+        assert len([o for o in problem.objects if o.types == ("object",)]) == toys
+        assert len(domain.constants) == children
+        inst = gen.instance(toys, children, boxes, seed)
+        for p, a, d in inst.children.values():
+            assert all(0 <= v <= 1 and v != 0.5 for v in (p, a, d))
+            assert d >= 0.5 or d >= a
+        result = validate(domain, problem, gen.witness_plan(inst))
+        assert result.valid, f"seed {seed}: {result.failure}"
+
+
+def test_generator_is_deterministic_and_seeds_differ():
+    assert gen.generate(5, 4, 2, seed=3) == gen.generate(5, 4, 2, seed=3)
+    assert gen.generate(5, 4, 2, seed=3)[1] != gen.generate(5, 4, 2, seed=4)[1]
+
+
+def test_unsolvable_problem_is_reported_unsolvable():
+    from planner.ground import ground
+    from planner.search import Unsolvable, plan
+
+    domain, problem = _parse(*gen.generate(3, 3, 1, seed=0, unsolvable=True))
+    assert not any(a.predicate == "box_at" for a in problem.init_atoms)
+    with pytest.raises(Unsolvable):
+        plan(ground(domain, problem), time_limit=30)
+    # and the witness plan of the same instance now fails on the missing box
+    inst = gen.instance(3, 3, 1, seed=0, unsolvable=True)
+    result = validate(domain, problem, gen.witness_plan(inst))
+    assert not result.valid and "(box_at box1 box1_wp)" in result.failure
+
+
+def test_generator_command_writes_both_files(tmp_path):
+    assert gen.main(["--toys", "4", "--children", "3", "--seed", "2", str(tmp_path)]) == 0
+    _parse((tmp_path / "domain.pddl").read_text(), (tmp_path / "problem.pddl").read_text())
+    with pytest.raises(ValueError):
+        gen.generate(0, 3)
