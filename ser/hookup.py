@@ -193,13 +193,12 @@ class SessionResult:
     log: EventLog
 
 
-def build_model(domain: str | Path, problem: str | Path, time_limit: float = 1.0,
-                seed: int = 0):
+def build_model(domain: str | Path, problem: str | Path, time_limit: float = 1.0):
     """The planning model of a domain/problem pair (PDDL errors name file:line:col)."""
     from planner.loop.pddl_model import PddlModel
 
     return PddlModel.from_files(domain, problem, safe_actions=SAFE_ACTIONS,
-                                time_limit=time_limit, seed=seed)
+                                time_limit=time_limit)
 
 
 def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,

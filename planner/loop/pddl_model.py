@@ -26,13 +26,12 @@ class PddlModel:
     """
 
     def __init__(self, task: T.Task, safe_actions: Sequence[str] = (), time_limit: float = 1.0,
-                 safe_duration: float = 10.0, first_plan: bool = True, seed: int = 0):
+                 safe_duration: float = 10.0, first_plan: bool = True):
         self.task = task
         self.safe_actions = tuple(safe_actions)
         self.time_limit = time_limit
         self.safe_duration = safe_duration
         self.first_plan = first_plan
-        self.seed = seed
         self.last_stats: dict = {}
         self._goal = task.goal
 

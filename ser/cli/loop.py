@@ -38,7 +38,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--fail", action="append", default=[], metavar="ACTION@TIME",
                         help="inject a failure of ACTION (name or full label) at TIME seconds")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
-                        help="recorded in the log and passed to the planner's tie-breaking")
+                        help="recorded in the log; the loop and the planner draw nothing at "
+                             "random, so a run is fixed by its files and speed")
     parser.add_argument("--demo", action="store_true",
                         help="the paper's problem with the bundled recordings of c1, c2, c3")
     parser.add_argument("--threshold", type=float, default=0.3,
@@ -137,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         if not Path(path).is_file():
             raise InputError(path, f"no such file (microphone of {child})")
     try:
-        model = hookup.build_model(domain, problem, time_limit=args.time_limit, seed=args.seed)
+        model = hookup.build_model(domain, problem, time_limit=args.time_limit)
     except PDDLError as exc:
         raise InputError(domain if str(domain) in str(exc) else problem, str(exc)) from None
     log = EventLog(args.log, timing=args.timing)

@@ -1,0 +1,165 @@
+"""`ser-loop` end to end: the shipped model, the bundled demo clips, the paper's problem."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from planner.loop import read_events
+from ser.cli.loop import EXAMPLES, main
+from ser.hookup import default_files
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def run_cli(args, capsys):
+    code = main(args)
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def demo_log(tmp_path_factory):
+    path = tmp_path_factory.mktemp("demo") / "events.jsonl"
+    assert main(["--demo", "--quiet", "--log", str(path)]) == 0
+    return path
+
+
+def test_demo_runs_the_papers_story(demo_log):
+    events = read_events(demo_log)
+    obs = [e for e in events if e["type"] == "observation"]
+    assert {e["child"] for e in obs} == {"c1", "c2", "c3"}
+    summary = events[-1]
+    assert summary["type"] == "summary" and summary["completed"]
+    c1 = summary["children"]["c1"]
+    assert c1["utterances"] >= 6 and c1["low_pct"] > 0
+    replans = [e for e in events if e["type"] == "replan" and e["reason"] != "initial"]
+    assert replans, "c1's drift to low arousal must make the robot replan"
+    # after c1 drifted, a social action for c1 comes before the next task action
+    first = replans[0]["t"]
+    later = [e["action"] for e in events if e["type"] == "dispatch" and e["t"] >= first]
+    social = next(i for i, a in enumerate(later) if a.endswith(" c1)") and a.startswith("(improve"))
+    task = next(i for i, a in enumerate(later) if a.split()[0] in
+                ("(move", "(classify", "(pickup", "(tidy", "(kid_give"))
+    assert social < task
+    assert all(e["type"] != "plan_unverified" for e in events)
+
+
+def test_same_files_speed_and_seed_give_the_same_log(demo_log, tmp_path):
+    again = tmp_path / "again.jsonl"
+    # another process with another string-hash seed: no set-order or clock dependence
+    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONHASHSEED": "12345"}
+    subprocess.run([sys.executable, "-m", "ser.cli.loop", "--demo", "--quiet", "--log",
+                    str(again)], check=True, env=env, cwd=REPO, capture_output=True)
+    assert again.read_bytes() == demo_log.read_bytes()
+
+
+def test_summary_table_and_plot(tmp_path, capsys):
+    png = tmp_path / "timeline.png"
+    code, out, _ = run_cli(["--demo", "--quiet", "--plot", str(png)], capsys)
+    assert code == 0
+    assert "child  utterances  high %  low %" in out and "task completed at" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_narrative_names_replans_and_dispatches(capsys):
+    code, out, _ = run_cli(["--demo"], capsys)
+    assert code == 0
+    assert "plan v1 (initial)" in out and "start (move kenny" in out
+    assert "c1 utterance" in out and "stream lost" in out
+
+
+def test_injected_failure_is_logged_and_replanned(tmp_path):
+    path = tmp_path / "fail.jsonl"
+    assert main(["--demo", "--quiet", "--log", str(path), "--fail", "classify@30"]) == 0
+    events = read_events(path)
+    failed = [e for e in events if e["type"] == "action_failed"]
+    assert len(failed) == 1 and failed[0]["action"].startswith("(classify") and failed[0]["t"] == 30
+    assert events[-1]["replans"]["action_failed"] == 1 and events[-1]["completed"]
+
+
+def test_corrupt_and_short_microphones(tmp_path):
+    y, sr = sf.read(EXAMPLES / "c1.flac", dtype="float32")
+    corrupt = tmp_path / "c1_corrupt.wav"
+    sf.write(corrupt, y[: 20 * sr], sr, subtype="FLOAT")
+    raw = bytearray(corrupt.read_bytes())
+    bad = np.full(4 * sr, np.nan, np.float32).tobytes()  # NaN samples from 10 s on
+    raw[44 + 10 * sr * 4: 44 + 14 * sr * 4] = bad
+    corrupt.write_bytes(bytes(raw))
+    short = tmp_path / "c2_short.flac"
+    sf.write(short, y[: 6 * sr], sr)
+    path = tmp_path / "faults.jsonl"
+    code = main(["--quiet", "--speed", "0", "--log", str(path), "--mic", f"c1={corrupt}",
+                 "--mic", f"c2={short}", "--mic", f"c3={EXAMPLES / 'c3.flac'}"])
+    assert code == 0
+    events = read_events(path)
+    lost = {e["child"]: e["why"] for e in events if e["type"] == "stream_lost"}
+    assert lost["c1"].startswith("unreadable after 10.0 s")
+    assert lost["c2"].startswith("recording ended at 6.0 s")
+    assert events[-1]["completed"] and events[-1]["children"]["c1"]["lost"]
+    assert any(e["type"] == "observation" and e["child"] == "c3" and e["t"] > 20 for e in events)
+
+
+def test_no_plan_takes_a_safe_action_and_retries(tmp_path):
+    domain, problem = default_files()
+    text = problem.read_text().replace("(object_at toy3 toy3_wp)", "")
+    unsolvable = tmp_path / "lost_toy.pddl"
+    unsolvable.write_text(text)
+    path = tmp_path / "noplan.jsonl"
+    code = main(["--quiet", "--speed", "0", "--problem", str(unsolvable), "--log", str(path),
+                 "--mic", f"c1={EXAMPLES / 'c1.flac'}", "--max-time", "120"])
+    assert code == 1
+    events = read_events(path)
+    no_plan = [e for e in events if e["type"] == "no_plan"]
+    assert len(no_plan) >= 2 and no_plan[0]["why"] == "unsolvable"
+    assert no_plan[0]["then"] == "fallback" and no_plan[0]["action"].startswith("(")
+    assert events[-1]["replans"].get("retry", 0) >= 1 and not events[-1]["completed"]
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--mic", "c1=/nonexistent.flac"], "no such file"),
+    (["--mic", "c1"], "CHILD=FILE"),
+    (["--mic", f"kenny={EXAMPLES / 'c1.flac'}"], "not a child"),
+    (["--demo", "--fail", "classify"], "ACTION@TIME"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, message, capsys):
+    code, out, err = run_cli(args, capsys)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert "Traceback" not in err
+
+
+def test_bad_pddl_names_file_line_column(tmp_path, capsys):
+    bad = tmp_path / "bad.pddl"
+    bad.write_text("(define (problem p) (:domain squirrel_emotion)\n (:init (= (pleasure c1) )))")
+    code, _, err = run_cli(["--demo", "--problem", str(bad)], capsys)
+    assert code == 2 and "bad.pddl:" in err and len(err.strip().splitlines()) == 1
+
+
+def test_sigterm_prints_the_summary_and_keeps_the_log(tmp_path):
+    path = tmp_path / "term.jsonl"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "ser.cli.loop", "--demo", "--speed", "5",
+                             "--quiet", "--log", str(path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        if path.exists() and any(json.loads(line)["type"] == "observation"
+                                 for line in path.read_text().splitlines() if line.strip()):
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "task not completed (interrupted)" in out
+    lines = path.read_text().splitlines()
+    events = [json.loads(line) for line in lines]  # every line is whole
+    assert [e["type"] for e in events][-2:] == ["interrupted", "summary"]
