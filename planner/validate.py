@@ -565,25 +565,55 @@ def _apply(s: _State, ch: _Changes, t: float) -> _State:
     return new
 
 
-def validate(domain: ast.Domain, problem: ast.Problem, plan, tolerance: float = TOLERANCE) -> Result:
-    """Check ``plan`` (text, Steps or the planner's Plan) against the lifted domain and problem."""
+def validate(domain: ast.Domain, problem: ast.Problem, plan, tolerance: float = TOLERANCE,
+             observations: Iterable[tuple[float, tuple[str, ...], float]] = ()) -> Result:
+    """Check ``plan`` (text, Steps or the planner's Plan) against the lifted domain and problem.
+
+    ``observations`` are ``(time, ("arousal", "c1"), value)`` assignments from outside the
+    model (what an execution monitor saw): each is applied before the happenings at or
+    after its time, and the over-all conditions of actions running then must survive it.
+    This is how a plan made from a mid-execution state is checked as a whole.
+    """
     try:
-        return _validate(domain, problem, _steps_of(plan), tolerance)
+        return _validate(domain, problem, _steps_of(plan), tolerance,
+                         sorted((float(t), tuple(k), float(v)) for t, k, v in observations))
     except _Invalid as bad:
         return Result(False, None, bad.message, bad.kind, bad.time)
 
 
-def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], tolerance: float) -> Result:
+def _check_invariants(world: _World, actions, state: _State, t: float, what: str) -> None:
+    for start, _end, invariants in actions:
+        for c in invariants:
+            bad = world.first_false(c, start.env, state)
+            if bad is not None:
+                raise _Invalid("invariant", t, f"{start.step.time:.3f}: {start.step.text()}: "
+                               f"over-all condition {_explain(world, bad, start.env, state)} "
+                               f"after {what} at {t:.3f}")
+
+
+def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], tolerance: float,
+              observations: list) -> Result:
     world = _World(domain, problem)
     state = _State({(a.predicate, *a.args) for a in problem.init_atoms},
                    {(f.name, *f.args): float(v) for f, v in problem.init_fluents.items()})
     events, durative = _events(world, domain, steps)
-    running = {start.index: (start, end, inv) for start, end, inv in durative}
     groups = _happenings(events, tolerance)
     position = {ev.index: gi for gi, g in enumerate(groups) for ev in g}
+    pending = list(observations)
     makespan = 0.0
+
+    def observe(until: float) -> None:
+        nonlocal state
+        while pending and pending[0][0] <= until + tolerance / 10:
+            o, key, value = pending.pop(0)
+            state = state.copy()
+            state.values[key] = value
+            inside = [d for d in durative if d[0].time + tolerance / 10 < o < d[1].time - tolerance / 10]
+            _check_invariants(world, inside, state, o, f"the observation {_fluent_text(key)} = {value:g}")
+
     for gi, group in enumerate(groups):
         t = group[0].time
+        observe(t)
         makespan = max(makespan, max(ev.time for ev in group))
         for ev in group:
             if ev.part == "end" and position[ev.index - 1] == gi:
@@ -610,14 +640,9 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
         if len(group) > 1:
             _mutex(group, reads, writes, t)
         state = _apply(state, changes, t)
-        for start, end, invariants in running.values():
-            if position[start.index] <= gi < position[end.index]:
-                for c in invariants:
-                    bad = world.first_false(c, start.env, state)
-                    if bad is not None:
-                        raise _Invalid("invariant", t, f"{start.step.time:.3f}: {start.step.text()}: "
-                                       f"over-all condition {_explain(world, bad, start.env, state)} "
-                                       f"after the happening at {t:.3f}")
+        active = [d for d in durative if position[d[0].index] <= gi < position[d[1].index]]
+        _check_invariants(world, active, state, t, "the happening")
+    observe(float("inf"))
     bad = world.first_false(problem.goal, _Env({}), state)
     if bad is not None:
         raise _Invalid("goal", makespan, f"goal {_explain(world, bad, _Env({}), state)} at the end "

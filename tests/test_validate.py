@@ -241,3 +241,16 @@ def test_numeric_slack_scale_forall_when_and_instantaneous_actions():
     _fails(validate(*_tiny(1), plan + "1.000: (flip a)\n"), "invariant", "(on a)")
     # after fill, flip assigns the level: the numeric goal then fails
     _fails(validate(*_tiny(1), plan + "3.001: (flip a)\n"), "goal", "(level a)")
+
+
+def test_observations_change_fluents_mid_plan(paper):
+    # c1 calms down too much while being comforted: improve-distress's over-all (> arousal 0)
+    seen = [(345.0, ("arousal", "c1"), -0.3)]
+    _fails(validate(*paper, PAPER_PLAN, observations=seen), "invariant",
+           "improve-distress c1", "(arousal c1)", "observation")
+    # c2 is observed unhappy: the next task action may not start
+    _fails(validate(*paper, PAPER_PLAN, observations=[(200.0, ("pleasure", "c2"), -0.5)]),
+           "condition", "240.007: (pickup kenny toy2 toy2_wp)", "(pleasure c2)")
+    # an observation that agrees with the model changes nothing
+    ok = validate(*paper, PAPER_PLAN, observations=[(600.0, ("arousal", "c2"), 0.9)])
+    assert ok.valid and ok.values[("arousal", "c2")] == 0.9
