@@ -19,8 +19,10 @@ The mapping, documented because the planner's thresholds depend on it:
   moves its belief by ``K * (a - belief)``: the loop holds the filter's mean,
   because the domain model also moves arousal (a social action raises it),
   and the hookup its variance. With the defaults one utterance moves the
-  belief by at most about a third of the way, so one noisy utterance does not
-  flip the plan, while two or three in a row do.
+  belief by about a quarter of the way (a third at most), so one noisy
+  utterance does not flip the plan, while three or four in a row do; the
+  filter never settles below a gain of about 0.2, so a child who changes is
+  followed within a few utterances.
 """
 
 from __future__ import annotations
@@ -60,8 +62,8 @@ class FilterConfig:
     """The Kalman filter's variances (arousal units squared) and the duration weighting."""
 
     prior_var: float = 0.25
-    process_var: float = 0.002        # per second: +0.12 per minute of silence
-    measurement_var: float = 0.6      # one 2 s utterance of an 82 %-accurate classifier
+    process_var: float = 0.005        # per second: +0.3 per minute of silence
+    measurement_var: float = 0.8      # one 2 s utterance of an 82 %-accurate classifier
     full_weight_seconds: float = 2.0
 
 

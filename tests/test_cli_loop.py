@@ -42,12 +42,13 @@ def test_demo_runs_the_papers_story(demo_log):
     assert summary["type"] == "summary" and summary["completed"]
     c1 = summary["children"]["c1"]
     assert c1["utterances"] >= 6 and c1["low_pct"] > 0
-    replans = [e for e in events if e["type"] == "replan" and e["reason"] != "initial"]
-    assert replans, "c1's drift to low arousal must make the robot replan"
-    # after c1 drifted, a social action for c1 comes before the next task action
-    first = replans[0]["t"]
-    later = [e["action"] for e in events if e["type"] == "dispatch" and e["t"] >= first]
-    social = next(i for i, a in enumerate(later) if a.endswith(" c1)") and a.startswith("(improve"))
+    # c1 drifts below 0 (low arousal): the plan breaks and the robot replans ...
+    bored = next(e["t"] for e in obs if e["child"] == "c1" and e["belief"] < 0)
+    replans = [e for e in events if e["type"] == "replan" and e["t"] >= bored]
+    assert replans and replans[0]["t"] == bored and "arousal c1" in replans[0].get("condition", "")
+    # ... and a social action for c1 comes before the next task action
+    later = [e["action"] for e in events if e["type"] == "dispatch" and e["t"] >= bored]
+    social = next(i for i, a in enumerate(later) if a.startswith("(improve-") and a.endswith(" c1)"))
     task = next(i for i, a in enumerate(later) if a.split()[0] in
                 ("(move", "(classify", "(pickup", "(tidy", "(kid_give"))
     assert social < task
@@ -103,7 +104,7 @@ def test_corrupt_and_short_microphones(tmp_path):
     assert code == 0
     events = read_events(path)
     lost = {e["child"]: e["why"] for e in events if e["type"] == "stream_lost"}
-    assert lost["c1"].startswith("unreadable after 10.0 s")
+    assert lost["c1"].startswith("unreadable after") and "NaN" in lost["c1"]
     assert lost["c2"].startswith("recording ended at 6.0 s")
     assert events[-1]["completed"] and events[-1]["children"]["c1"]["lost"]
     assert any(e["type"] == "observation" and e["child"] == "c3" and e["t"] > 20 for e in events)

@@ -104,7 +104,13 @@ def plot_timeline(events: list[dict], path: str | Path, title: str = "") -> Path
     axes[3].set_xlabel("time (s, loop clock)")
     for r in replans:
         axes[3].axvline(r["t"], color="k", ls="--", lw=0.7, alpha=0.6)
-        axes[3].annotate(r["reason"], (r["t"], -0.6), fontsize=6, rotation=90, va="top")
+        axes[0].annotate(r["reason"].replace("_", " "), (r["t"], 1.0), fontsize=6, rotation=90,
+                         va="top", ha="right", color="0.3")
+    lost = [e for e in events if e["type"] == "stream_lost"]
+    if lost:
+        for ax in axes[:3]:
+            ax.axvspan(0.0, max(e["t"] for e in lost), color="0.93", zorder=-1)
+        axes[1].annotate("audio", (0.5, -0.95), fontsize=7, color="0.4")
     fig.suptitle(title or "Pleasure, arousal, dominance per child; actions; replans (dashed)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)

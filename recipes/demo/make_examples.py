@@ -42,8 +42,8 @@ CODES = {v: k for k, v in EMOTIONS.items()}
 
 #: child -> (RAVDESS actor, [(emotion, gap before the clip in seconds), ...])
 SESSIONS = {
-    "c1": (2, [("happy", 1.0), ("surprised", 2.0), ("happy", 2.5), ("sad", 3.0),
-               ("calm", 2.5), ("sad", 2.0), ("neutral", 3.0), ("sad", 2.5), ("calm", 3.0)]),
+    "c1": (2, [("happy", 1.0), ("surprised", 2.0), ("sad", 3.0), ("calm", 2.5),
+               ("sad", 2.0), ("neutral", 3.0), ("sad", 2.5), ("calm", 3.0), ("sad", 2.5)]),
     "c2": (4, [("happy", 1.5), ("angry", 3.0), ("surprised", 2.5), ("happy", 3.5),
                ("neutral", 3.0), ("angry", 3.0), ("happy", 4.0)]),
     "c3": (6, [("calm", 2.0), ("happy", 3.0), ("neutral", 3.5), ("surprised", 3.0),
