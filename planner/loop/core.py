@@ -71,6 +71,7 @@ class Loop:
         self.version = 0
         self.replans: Counter[str] = Counter()
         self.latencies: list[float] = []   # wall seconds, trigger -> new plan dispatched
+        self.latencies_cpu: list[float] = []  # the same in CPU seconds of this process
         self.compute: list[float] = []     # wall seconds inside the planner
         self.completed_at: float | None = None
         self.interrupted = False
@@ -80,6 +81,7 @@ class Loop:
         self._goal_changes: list[tuple[float, object]] = []
         self._triggers: list[tuple[str, dict]] = []
         self._trigger_wall: float | None = None
+        self._trigger_cpu = 0.0
         self._instant: tuple[float, int] = (-1.0, 0)
         self._tick_index = 0
         self._stale: set = set()
@@ -94,7 +96,8 @@ class Loop:
 
     def observe(self, obs: Observation) -> None:
         """Take one observation at the current time (sensors call this through ``poll``)."""
-        self._trigger_wall = self._trigger_wall or time.perf_counter()
+        if self._trigger_wall is None:
+            self._trigger_wall, self._trigger_cpu = time.perf_counter(), time.process_time()
         key = obs.key
         predicted = self.monitor.predicted(key, obs.t)
         if key not in self.state.fluents:
@@ -221,6 +224,7 @@ class Loop:
             self._drain(t)
             if self._trigger_wall is not None:
                 self.latencies.append(time.perf_counter() - self._trigger_wall)
+                self.latencies_cpu.append(time.process_time() - self._trigger_cpu)
         self._trigger_wall = None
         self._completion(t)
 
