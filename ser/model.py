@@ -71,24 +71,28 @@ def multitask_loss(logits: dict[str, torch.Tensor], targets: dict[str, torch.Ten
     """Weighted sum of per-task losses over the labelled examples of each task.
 
     Class targets use -1 for missing, score targets NaN. A task with no label
-    in the batch contributes zero (and no gradient).
+    in the batch contributes zero (its head gets a zero gradient, so that
+    DistributedDataParallel sees every parameter used on every rank).
     """
     total = logits["arousal"].new_zeros(())
     parts: dict[str, float] = {}
     for name, out in logits.items():
         w = float(weights.get(name, 0.0))
         if w == 0.0 or name not in targets:
+            total = total + 0.0 * out.sum()
             continue
         t = targets[name]
         if name in CLASS_HEADS:
             keep = t >= 0
             if not keep.any():
+                total = total + 0.0 * out.sum()
                 continue
             cw = class_weights.get(name) if class_weights else None
             loss = F.cross_entropy(out[keep], t[keep], weight=cw)
         else:
             keep = ~torch.isnan(t)
             if not keep.any():
+                total = total + 0.0 * out.sum()
                 continue
             loss = F.binary_cross_entropy_with_logits(out[keep, 0], t[keep])
         total = total + w * loss

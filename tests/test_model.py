@@ -36,7 +36,7 @@ def test_missing_labels_are_masked():
     assert "gender" not in parts and set(parts) == {"arousal", "naturalness"}
     assert torch.isfinite(total)
     total.backward()
-    assert m.heads["gender"].weight.grad is None or float(m.heads["gender"].weight.grad.abs().sum()) == 0
+    assert float(m.heads["gender"].weight.grad.abs().sum()) == 0
     assert float(m.heads["naturalness"].weight.grad.abs().sum()) > 0
 
 

@@ -1,0 +1,266 @@
+"""Evaluation protocols for arousal: LOSO, LOCO, aggregate; LSTM (multi/single-task) vs SVM anchor.
+
+Usage (from the repository root; features come from the shared cache)::
+
+    python recipes/protocols.py loso --corpus emodb --model lstm
+    python recipes/protocols.py loso --corpus ravdess --model svm
+    python recipes/protocols.py loco --model lstm --single-task
+    python recipes/protocols.py aggregate --model lstm --folds 5
+    python recipes/protocols.py all          # everything below, results in runs/protocols/
+
+Protocols:
+
+- ``loso``: leave speakers out within one corpus. ``--folds 0`` is true
+  leave-one-speaker-out; ``--folds K`` groups speakers into K folds
+  (speaker-grouped K-fold: each speaker is tested exactly once, by a model that
+  never heard them), used where one LSTM per speaker costs too much CPU.
+- ``loco``: leave one corpus out: train on the other two, test on it.
+- ``aggregate``: train-on-all, test-on-other-speakers: folds hold out a
+  group of speakers of every corpus at once and train on all the rest of all
+  three corpora (the paper's aggregated-corpora setting), reported per corpus.
+
+Models: ``lstm`` (the config of ``--config``, default recipes/aggregate/train.yaml;
+``--single-task`` zeroes the auxiliary task weights) and ``svm``, the anchor:
+utterance functionals (mean, std, 20/50/80th percentiles of every descriptor
+over active frames) with per-speaker z-normalisation and a linear SVM
+(scikit-learn ``LinearSVC``, balanced class weights). Each LSTM fold draws
+its early-stopping split from its own training speakers only.
+
+Test-time normalisation is per speaker (unsupervised, labels never read),
+the ``--adapt speaker`` of ``ser-eval``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from ser import evaluate as ev  # noqa: E402
+from ser.normalize import active_mask  # noqa: E402
+
+CORPORA = ("ravdess", "emodb", "emovo")
+DEFAULT_CONFIG = REPO / "recipes" / "aggregate" / "train.yaml"
+
+
+def load(cfg: dict, corpora=CORPORA, copies: int | None = None):
+    from ser import train
+
+    manifests = [REPO / "data_manifests" / f"{c}.jsonl" for c in corpora]
+    rows = train.read_manifests(manifests)
+    rows = [(r, p) for r, p in rows if r.get("arousal") in ev.CLASSES]
+    items, errors = train.load_items(rows, cfg, progress=sys.stderr.isatty(), copies=copies)
+    for e in errors:
+        print(f"protocols: skipped {e}", file=sys.stderr)
+    return items
+
+
+def speaker_folds(speakers: list[str], k: int, seed: int = 0) -> list[list[str]]:
+    """Speakers into k folds (0 or >= len: one speaker per fold), deterministic."""
+    spk = sorted(set(speakers))
+    if k <= 0 or k >= len(spk):
+        return [[s] for s in spk]
+    rng = np.random.default_rng(seed)
+    order = [spk[i] for i in rng.permutation(len(spk))]
+    return [order[i::k] for i in range(k)]
+
+
+# --------------------------------------------------------------------------- models
+
+
+def lstm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
+    """P(high) for test items from an LSTM trained on train items (own val split)."""
+    import torch
+
+    from ser import train
+    from ser.normalize import fit as fit_stats
+
+    torch.set_num_threads(int(cfg["train"]["threads"]))
+    sub = [items[i] for i in train_idx]
+    tr, va = train.speaker_split(sub, float(cfg["data"]["val_fraction"]), int(cfg["train"]["seed"]))
+    tr = [train_idx[i] for i in tr]
+    va = [train_idx[i] for i in va]
+    prior = fit_stats(items[i].x for i in tr if "#aug" not in items[i].group)
+    inputs = train.normalise_items(items, cfg, prior)
+    model, temperature, _ = train.fit(items, inputs, tr, va, cfg, progress=False)
+    logits = train._logits(model, inputs, list(test_idx))["arousal"]
+    return torch.softmax(logits / temperature, 1)[:, 1].numpy()
+
+
+def functionals(x: np.ndarray) -> np.ndarray:
+    a = x[active_mask(x)]
+    if len(a) < 2:
+        a = x
+    q = np.percentile(a, [20, 50, 80], axis=0)
+    return np.concatenate([a.mean(0), a.std(0), q.ravel()])
+
+
+def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
+    """Anchor: per-speaker z-normalised functionals + linear SVM; P(high) by Platt-free squashing."""
+    from sklearn.svm import LinearSVC
+
+    if "F" not in cache:
+        f = np.stack([functionals(it.x) for it in items])
+        groups = np.array([it.group for it in items])
+        z = np.zeros_like(f)
+        for g in np.unique(groups):
+            sel = groups == g
+            mu, sd = f[sel].mean(0), f[sel].std(0)
+            z[sel] = (f[sel] - mu) / np.maximum(sd, 1e-6)
+        cache["F"] = np.nan_to_num(z)
+    z = cache["F"]
+    y = np.array([it.labels["arousal"] for it in items])
+    clf = LinearSVC(C=float(cfg.get("svm_c", 0.01)), class_weight="balanced", max_iter=20000)
+    clf.fit(z[train_idx], y[train_idx])
+    d = clf.decision_function(z[test_idx])
+    return 1.0 / (1.0 + np.exp(-2.0 * d))
+
+
+# --------------------------------------------------------------------------- protocols
+
+
+def _run_folds(items, folds, model_name, cfg, label, train_filter=None):
+    """folds: list of (train_idx, test_idx); returns aggregated report over all test items."""
+    cache: dict = {}
+    y_all, p_all, g_all = [], [], []
+    started = time.perf_counter()
+    for n, (tr, te) in enumerate(folds, 1):
+        t0 = time.perf_counter()
+        if model_name == "svm":
+            tr = [i for i in tr if "#aug" not in items[i].group]
+            p = svm_fold(items, tr, te, cfg, cache)
+        else:
+            p = lstm_fold(items, tr, te, cfg)
+        y = [items[i].labels["arousal"] for i in te]
+        fold_ua = ev.scores(y, (np.asarray(p) >= 0.5).astype(int))["ua"]
+        print(f"  {label} fold {n}/{len(folds)}: test {len(te)} UA {100 * fold_ua:.1f} "
+              f"({time.perf_counter() - t0:.0f}s)", file=sys.stderr, flush=True)
+        y_all += y
+        p_all += list(p)
+        g_all += [items[i].corpus for i in te]
+    rep = ev.report(y_all, p_all, g_all)
+    rep["seconds"] = round(time.perf_counter() - started, 1)
+    rep["folds"] = len(folds)
+    return rep
+
+
+def loso(items, corpus, model_name, cfg, k):
+    idx = [i for i, it in enumerate(items) if it.corpus == corpus]
+    folds = []
+    for held in speaker_folds([items[i].speaker for i in idx], k):
+        held = set(held)
+        tr = [i for i in idx if items[i].speaker not in held]
+        te = [i for i in idx if items[i].speaker in held and "#aug" not in items[i].group]
+        folds.append((tr, te))
+    return _run_folds(items, folds, model_name, cfg, f"loso {corpus}")
+
+
+def loco(items, model_name, cfg):
+    out = {}
+    for corpus in sorted({it.corpus for it in items}):
+        tr = [i for i, it in enumerate(items) if it.corpus != corpus]
+        te = [i for i, it in enumerate(items) if it.corpus == corpus and "#aug" not in it.group]
+        out[corpus] = _run_folds(items, [(tr, te)], model_name, cfg, f"loco {corpus}")
+    out["mean_ua"] = float(np.mean([out[c]["ua"] for c in out]))
+    return out
+
+
+def aggregate(items, model_name, cfg, k):
+    folds_per_corpus = {}
+    for corpus in sorted({it.corpus for it in items}):
+        spk = [it.speaker for it in items if it.corpus == corpus]
+        folds_per_corpus[corpus] = speaker_folds(spk, k)
+    folds = []
+    for f in range(k):
+        held = set()
+        for corpus_folds in folds_per_corpus.values():
+            if f < len(corpus_folds):
+                held.update(corpus_folds[f])
+        tr = [i for i, it in enumerate(items) if it.speaker not in held]
+        te = [i for i, it in enumerate(items) if it.speaker in held and "#aug" not in it.group]
+        folds.append((tr, te))
+    return _run_folds(items, folds, model_name, cfg, "aggregate")
+
+
+def _config(path, single_task: bool, epochs: int | None, copies: int | None):
+    from ser import train
+
+    cfg = train.load_config(path)
+    if single_task:
+        cfg["tasks"] = {"arousal": 1.0}
+    if epochs is not None:
+        cfg["train"]["epochs"] = epochs
+    if copies is not None:
+        cfg["augment"]["copies"] = copies
+    return cfg
+
+
+def _summary_line(name, rep):
+    per = rep.get("per_corpus", {})
+    parts = " ".join(f"{c}={100 * v['ua']:.1f}" for c, v in per.items()) if len(per) > 1 else ""
+    return f"{name:<40} UA {100 * rep['ua']:5.1f}  WA {100 * rep['wa']:5.1f}  F1 {100 * rep['f1']:5.1f} {parts}"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description="arousal evaluation protocols")
+    p.add_argument("protocol", choices=("loso", "loco", "aggregate", "all"))
+    p.add_argument("--corpus", choices=CORPORA, help="for loso (default: each)")
+    p.add_argument("--model", choices=("lstm", "svm"), default="lstm")
+    p.add_argument("--single-task", action="store_true", help="arousal head only")
+    p.add_argument("--config", default=str(DEFAULT_CONFIG))
+    p.add_argument("--folds", type=int, default=None,
+                   help="speaker folds (0 = one per speaker); default: loso 0 for emodb/emovo, "
+                        "6 for ravdess; aggregate 5")
+    p.add_argument("--epochs", type=int)
+    p.add_argument("--copies", type=int, help="augmented copies (override the config)")
+    p.add_argument("--out", default=str(REPO / "runs" / "protocols"))
+    args = p.parse_args(argv)
+    out_dir = Path(args.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs = []
+    if args.protocol == "all":
+        for model_name, single in (("svm", False), ("lstm", False), ("lstm", True)):
+            for c in CORPORA:
+                jobs.append(("loso", c, model_name, single))
+            jobs.append(("loco", None, model_name, single))
+    elif args.protocol == "loso":
+        for c in [args.corpus] if args.corpus else CORPORA:
+            jobs.append(("loso", c, args.model, args.single_task))
+    else:
+        jobs.append((args.protocol, None, args.model, args.single_task))
+    loaded: dict = {}
+    for proto, corpus, model_name, single in jobs:
+        cfg = _config(args.config, single, args.epochs, args.copies)
+        copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
+        if copies not in loaded:
+            loaded[copies] = load(cfg, copies=copies)
+        items = loaded[copies]
+        variant = "svm" if model_name == "svm" else ("lstm-single" if single else "lstm-multi")
+        name = f"{proto}-{corpus}-{variant}" if corpus else f"{proto}-{variant}"
+        if proto == "loso":
+            k = args.folds if args.folds is not None else (6 if corpus == "ravdess" else 0)
+            rep = loso(items, corpus, model_name, cfg, k)
+        elif proto == "loco":
+            rep = loco(items, model_name, cfg)
+        else:
+            rep = aggregate(items, model_name, cfg, args.folds or 5)
+        record = {"protocol": proto, "corpus": corpus, "model": variant, "config": args.config,
+                  "epochs": cfg["train"]["epochs"], "copies": copies, "result": rep}
+        (out_dir / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
+        if proto == "loco":
+            per = " ".join(f"{c}={100 * rep[c]['ua']:.1f}" for c in sorted(rep) if c != "mean_ua")
+            print(f"{name:<40} mean UA {100 * rep['mean_ua']:5.1f}  {per}", flush=True)
+        else:
+            print(_summary_line(name, rep), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

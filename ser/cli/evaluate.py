@@ -1,0 +1,65 @@
+"""``ser-eval MANIFEST``: UA, WA, macro-F1, confusion matrix and per-corpus breakdown.
+
+MANIFEST is JSON Lines or CSV with at least ``path`` and ``arousal``
+(high/low; other values are skipped) and optionally ``speaker`` and
+``corpus``. Each file is one utterance. ``--adapt speaker`` normalises each
+speaker's files with that speaker's statistics (unsupervised); ``none`` uses
+the model's global statistics. Unreadable files are reported on stderr and
+skipped; the exit status is then non-zero.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ser.errors import EXIT_INPUT_ERROR, cli_guard
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ser-eval", description=__doc__.splitlines()[0])
+    p.add_argument("manifest", help="utterance manifest (.jsonl or .csv)")
+    p.add_argument("--model", help="exported model .npz (default: the shipped model)")
+    p.add_argument("--adapt", choices=("none", "speaker"), default=None,
+                   help="normalisation at test time (default: the model's own choice)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.add_argument("--data-root", help="folder that relative manifest paths start from")
+    p.add_argument("--cache", help="feature cache folder (default $SER_CACHE or ~/.cache/ser)")
+    return p
+
+
+@cli_guard("ser-eval")
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from ser.evaluate import evaluate_manifest, format_report
+    from ser.features import FeatureCache
+    from ser.runtime import ArousalModel
+
+    model = ArousalModel.load(args.model)
+    adapt = args.adapt or model.adapt_default
+    result = evaluate_manifest(args.manifest, model, adapt=adapt, data_root=args.data_root,
+                               cache=FeatureCache(args.cache), progress=sys.stderr.isatty())
+    for failure in result.failures:
+        print(f"ser-eval: {failure}", file=sys.stderr)
+    r = result.result
+    if args.json:
+        keep = ("ua", "wa", "f1", "n", "ece", "confusion")
+        out = {k: r[k] for k in keep}
+        out["per_corpus"] = {c: {k: v[k] for k in keep} for c, v in r.get("per_corpus", {}).items()}
+        out.update(adapt=adapt, failed=len(result.failures),
+                   skipped_unlabelled=result.skipped_unlabelled)
+        print(json.dumps(out))
+    else:
+        print(f"model: {model.source}  adapt: {adapt}")
+        print(format_report(r))
+        if result.skipped_unlabelled:
+            print(f"skipped {result.skipped_unlabelled} rows without a high/low arousal label")
+    if result.failures:
+        print(f"ser-eval: {len(result.failures)} file(s) could not be read", file=sys.stderr)
+        return EXIT_INPUT_ERROR
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""``ser-train CONFIG.yaml``: train the multi-task LSTM and export it.
+
+Writes into the config's ``output`` folder: ``metrics.jsonl`` (one JSON
+object per epoch), ``best.pt`` / ``last.pt`` (state_dicts; reload with
+``torch.load(..., weights_only=True)``), ``model.npz`` (the exported model,
+see :mod:`ser.export`) and ``summary.json``. Runs as is on one process, or
+under ``torchrun --nproc_per_node N`` (DistributedDataParallel).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ser.errors import cli_guard
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ser-train", description=__doc__.splitlines()[0])
+    p.add_argument("config", help="YAML training configuration (see recipes/*/train.yaml)")
+    p.add_argument("--output", help="override the config's output folder")
+    p.add_argument("--epochs", type=int, help="override train.epochs")
+    p.add_argument("--seed", type=int, help="override train.seed")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+@cli_guard("ser-train")
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from ser import train
+
+    overrides: dict = {}
+    if args.output:
+        overrides["output"] = args.output
+    if args.epochs is not None or args.seed is not None:
+        overrides["train"] = {}
+        if args.epochs is not None:
+            overrides["train"]["epochs"] = args.epochs
+        if args.seed is not None:
+            overrides["train"]["seed"] = args.seed
+    summary = train.run(args.config, overrides, progress=not args.quiet)
+    if summary.get("rank", 0) == 0:
+        print(json.dumps({k: v for k, v in summary.items() if k != "validation"}))
+        val = summary.get("validation")
+        if val:
+            print(f"validation: UA {100 * val['ua']:.1f} WA {100 * val['wa']:.1f} "
+                  f"ECE {val['ece_uncalibrated']:.3f} -> {val['ece']:.3f} "
+                  f"(temperature {val['temperature']:.2f})", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

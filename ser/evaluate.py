@@ -1,0 +1,154 @@
+"""Evaluation: arousal metrics and the evaluation of a model on a manifest (numpy only).
+
+Metrics (binary arousal, classes low/high):
+
+- UA, unweighted accuracy: the mean of per-class recalls (chance is 0.5
+  whatever the class balance; the issue's headline metric);
+- WA, weighted accuracy: plain accuracy;
+- macro-F1 over the two classes; the confusion matrix (rows true, columns
+  predicted); ECE, expected calibration error of P(high) in 15 equal bins.
+
+:func:`evaluate_manifest` runs an exported model (:class:`ser.runtime.ArousalModel`)
+over every file of a manifest that carries an arousal label, each file one
+utterance. ``adapt="speaker"`` normalises each speaker's files with that
+speaker's own unsupervised statistics (grouped on the ``speaker`` column,
+shrunk towards the model's global statistics); ``none`` uses the global ones.
+Unreadable files are reported and skipped, never silently.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+CLASSES = ("low", "high")
+
+
+def confusion(y_true: Sequence[int], y_pred: Sequence[int], n_classes: int = 2) -> np.ndarray:
+    cm = np.zeros((n_classes, n_classes), dtype=np.int64)
+    np.add.at(cm, (np.asarray(y_true, int), np.asarray(y_pred, int)), 1)
+    return cm
+
+
+def scores(y_true: Sequence[int], y_pred: Sequence[int], n_classes: int = 2) -> dict:
+    """UA, WA, macro-F1 (fractions in [0, 1]), n and the confusion matrix."""
+    cm = confusion(y_true, y_pred, n_classes)
+    n = int(cm.sum())
+    support = cm.sum(axis=1)
+    predicted = cm.sum(axis=0)
+    diag = np.diag(cm).astype(float)
+    present = support > 0
+    recall = np.divide(diag, support, out=np.zeros(n_classes), where=present)
+    precision = np.divide(diag, predicted, out=np.zeros(n_classes), where=predicted > 0)
+    denom = precision + recall
+    f1 = np.divide(2 * precision * recall, denom, out=np.zeros(n_classes), where=denom > 0)
+    return {
+        "ua": float(recall[present].mean()) if present.any() else float("nan"),
+        "wa": float(diag.sum() / n) if n else float("nan"),
+        "f1": float(f1[present].mean()) if present.any() else float("nan"),
+        "n": n,
+        "confusion": cm.tolist(),
+    }
+
+
+def ece(p_high: Sequence[float], y_true: Sequence[int], bins: int = 15) -> float:
+    """Expected calibration error of the predicted class's confidence."""
+    p = np.asarray(p_high, float)
+    y = np.asarray(y_true, int)
+    if len(p) == 0:
+        return float("nan")
+    pred = (p >= 0.5).astype(int)
+    conf = np.where(pred == 1, p, 1 - p)
+    correct = (pred == y).astype(float)
+    edges = np.linspace(0.5, 1.0, bins + 1)
+    which = np.clip(np.searchsorted(edges, conf, side="right") - 1, 0, bins - 1)
+    total = 0.0
+    for b in range(bins):
+        sel = which == b
+        if sel.any():
+            total += sel.mean() * abs(correct[sel].mean() - conf[sel].mean())
+    return float(total)
+
+
+def report(y_true, p_high, groups: Sequence[str] | None = None) -> dict:
+    """Metrics overall and per group (corpus), plus ECE; p_high >= 0.5 means high."""
+    y = np.asarray(y_true, int)
+    p = np.asarray(p_high, float)
+    pred = (p >= 0.5).astype(int)
+    out = scores(y, pred)
+    out["ece"] = ece(p, y)
+    if groups is not None:
+        g = np.asarray(groups)
+        out["per_corpus"] = {}
+        for name in sorted(set(g.tolist())):
+            sel = g == name
+            part = scores(y[sel], pred[sel])
+            part["ece"] = ece(p[sel], y[sel])
+            out["per_corpus"][name] = part
+    return out
+
+
+def format_report(result: dict) -> str:
+    """Readable text: headline metrics, confusion matrix, per-corpus lines."""
+    lines = [
+        f"utterances: {result['n']}",
+        f"UA {100 * result['ua']:.1f}  WA {100 * result['wa']:.1f}  "
+        f"macro-F1 {100 * result['f1']:.1f}  ECE {result.get('ece', float('nan')):.3f}",
+        "confusion (rows true, columns predicted):",
+        f"{'':>10}{'low':>8}{'high':>8}",
+    ]
+    for name, row in zip(CLASSES, result["confusion"]):
+        lines.append(f"{name:>10}{row[0]:>8}{row[1]:>8}")
+    per = result.get("per_corpus") or {}
+    if per:
+        lines.append(f"{'corpus':<14}{'n':>6}{'UA':>7}{'WA':>7}{'F1':>7}")
+        for name, part in per.items():
+            lines.append(f"{name:<14}{part['n']:>6}{100 * part['ua']:>7.1f}"
+                         f"{100 * part['wa']:>7.1f}{100 * part['f1']:>7.1f}")
+    return "\n".join(lines)
+
+
+@dataclass
+class Evaluation:
+    result: dict
+    failures: list[str] = field(default_factory=list)
+    skipped_unlabelled: int = 0
+
+
+def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
+                      data_root: str | Path | None = None, cache=None,
+                      progress: bool = False) -> Evaluation:
+    """Run ``model`` (an ArousalModel; default: the shipped one) over ``manifest``."""
+    from ser import manifest as mf
+    from ser.features import FeatureCache
+    from ser.normalize import fit_groups
+    from ser.runtime import ArousalModel
+
+    if adapt not in ("none", "speaker"):
+        raise ValueError(f"adapt must be none or speaker, not {adapt!r}")
+    model = model if model is not None else ArousalModel.load()
+    rows = mf.read(manifest, require=("path", "arousal"), strict=False)
+    labelled = [r for r in rows if r.get("arousal") in CLASSES]
+    skipped = len(rows) - len(labelled)
+    paths = mf.resolve_all(labelled, manifest, data_root)
+    cache = cache if cache is not None else FeatureCache()
+    feats, errors = cache.get(paths, name=Path(manifest).stem, progress=progress)
+    failures = [e for e in errors if e is not None]
+    keep = [i for i, f in enumerate(feats) if f is not None]
+    feats = [feats[i] for i in keep]
+    labelled = [labelled[i] for i in keep]
+    if adapt == "speaker" and feats:
+        speakers = [r.get("speaker") or f"file:{r['path']}" for r in labelled]
+        table = fit_groups(feats, speakers, prior=model.stats, prior_frames=model.prior_frames,
+                           mean_weight=model.mean_weight)
+        stats = [table[s] for s in speakers]
+    else:
+        stats = None
+    p_high = model.p_high(feats, stats) if feats else np.zeros(0)
+    y = [CLASSES.index(r["arousal"]) for r in labelled]
+    corpora = [r.get("corpus") or Path(manifest).stem for r in labelled]
+    result = report(y, p_high, corpora)
+    return Evaluation(result, failures, skipped)

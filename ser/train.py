@@ -1,0 +1,475 @@
+"""Training of the multi-task LSTM from manifests: data, normalisation, loop, calibration.
+
+The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
+
+- :func:`load_config` reads a YAML config (``yaml.safe_load``) over :data:`DEFAULTS`;
+- :func:`load_items` turns manifest rows into cached features (clean, plus
+  ``augment.copies`` perturbed copies: speed/pitch, gain, additive noise);
+- :func:`normalise_items` z-normalises with global, per-corpus or per-speaker
+  statistics (unsupervised; augmented copies form their own groups, like a
+  different microphone) and prepares the model input (:func:`ser.runtime.prepare`);
+- :func:`fit` trains with early stopping on a speaker-disjoint validation
+  split, then fits a temperature on that split (calibration; ECE reported);
+- :func:`run` is ``ser-train``: all of the above plus checkpoints
+  (``torch.save`` of state_dicts), a JSON Lines log per epoch and the exported
+  ``model.npz``. Under ``torchrun`` it trains with DistributedDataParallel
+  (gloo on CPU, NCCL on CUDA): each rank takes its share of every epoch's
+  batches; every rank validates on the whole split so all take the same
+  early-stopping decision without talking.
+
+The LSTM's input is decimated in time: ``features.decimate`` frames of 10 ms
+are averaged into one step (default 4: 40 ms steps), which keeps CPU training
+tractable and loses little for utterance-level arousal.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import random
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+from ser import evaluate as ev
+from ser import features as feat
+from ser import manifest as mf
+from ser.errors import InputError
+from ser.export import export, to_runtime
+from ser.model import CLASS_HEADS, MultiTaskLSTM, multitask_loss
+from ser.normalize import Stats, fit_groups
+from ser.normalize import fit as fit_stats
+from ser.runtime import prepare
+
+REPO = Path(__file__).resolve().parent.parent
+
+DEFAULTS: dict = {
+    "data": {"train": [], "data_root": None, "val_fraction": 0.2, "exclude_speakers": []},
+    "features": {"decimate": 4, "clip": 6.0},
+    "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0},
+    "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
+    "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
+              "attention_dim": 64},
+    "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
+    "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
+              "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3},
+    "output": "runs/model",
+}
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in (over or {}).items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
+    """DEFAULTS updated by the YAML file (paths in it are relative to the repo root)."""
+    cfg = DEFAULTS
+    if path is not None:
+        try:
+            raw = yaml.safe_load(Path(path).read_text(encoding="utf-8")) or {}
+        except FileNotFoundError:
+            raise InputError(path, "no such config file") from None
+        except yaml.YAMLError as exc:
+            raise InputError(path, f"not valid YAML ({str(exc).splitlines()[0]})") from None
+        if not isinstance(raw, dict):
+            raise InputError(path, "config must be a mapping")
+        unknown = set(raw) - set(DEFAULTS)
+        if unknown:
+            raise InputError(path, f"unknown config section(s): {', '.join(sorted(unknown))}")
+        cfg = _merge(cfg, raw)
+    cfg = _merge(cfg, overrides or {})
+    if cfg["normalization"]["mode"] not in ("global", "corpus", "speaker"):
+        raise InputError(path or "config", "normalization.mode must be global, corpus or speaker")
+    if "arousal" not in cfg["tasks"]:
+        raise InputError(path or "config", "tasks must include arousal")
+    return cfg
+
+
+# --------------------------------------------------------------------------- data
+
+
+@dataclass
+class Item:
+    """One utterance (or augmented copy): frames, labels, grouping keys."""
+
+    x: np.ndarray
+    labels: dict
+    speaker: str
+    corpus: str
+    group: str  # normalisation group: speaker, plus "#augN" for augmented copies
+    uid: str
+
+
+def _labels(row: dict) -> dict:
+    out = {}
+    for name, classes in CLASS_HEADS.items():
+        value = row.get(name if name != "gender" else "gender")
+        out[name] = classes.index(value) if value in classes else -1
+    nat = row.get("naturalness")
+    out["naturalness"] = float(nat) if nat is not None else math.nan
+    return out
+
+
+def _augmenter(cfg_aug: dict, copy_index: int, seed: int):
+    """y -> perturbed y: speed (tempo and pitch together), gain, white noise at an SNR."""
+
+    def transform(y: np.ndarray, index: int) -> np.ndarray:
+        rng = np.random.default_rng([seed, copy_index, index])
+        speed = rng.uniform(*cfg_aug["speed"])
+        n_out = max(1, int(round(len(y) / speed)))
+        y = np.interp(np.arange(n_out) * speed, np.arange(len(y)), y).astype(np.float32)
+        y = y * np.float32(10 ** (rng.uniform(*cfg_aug["gain_db"]) / 20))
+        power = float(np.mean(y**2)) + 1e-12
+        snr = rng.uniform(*cfg_aug["snr_db"])
+        noise = rng.standard_normal(len(y)).astype(np.float32) * np.float32(
+            math.sqrt(power / 10 ** (snr / 10)))
+        return np.clip(y + noise, -1.0, 1.0)
+
+    return transform
+
+
+def read_manifests(paths: list[str | Path]) -> list[tuple[dict, Path]]:
+    """(row, resolved audio path) for every row of every manifest."""
+    out = []
+    for p in paths:
+        p = Path(p)
+        if not p.is_absolute() and not p.exists():
+            p = REPO / p
+        rows = mf.read(p)
+        out.extend(zip(rows, mf.resolve_all(rows, p), strict=True))
+    return out
+
+
+def load_items(rows: list[tuple[dict, Path]], cfg: dict, cache=None, progress: bool = False,
+               copies: int | None = None) -> tuple[list[Item], list[str]]:
+    """Features of each row (clean, plus augmented copies); errors are returned, not hidden."""
+    cache = cache or feat.FeatureCache()
+    copies = cfg["augment"]["copies"] if copies is None else copies
+    by_corpus: dict[str, list[int]] = {}
+    for i, (row, _) in enumerate(rows):
+        by_corpus.setdefault(row.get("corpus") or "unknown", []).append(i)
+    items: list[Item] = []
+    errors: list[str] = []
+    seed = int(cfg["train"]["seed"])
+    for corpus, idx in by_corpus.items():
+        paths = [rows[i][1] for i in idx]
+        for c in range(copies + 1):
+            if c == 0:
+                got, errs = cache.get(paths, name=corpus, progress=progress)
+            else:
+                a = cfg["augment"]
+                variant = f"aug{c}-s{seed}-{a['speed']}-{a['gain_db']}-{a['snr_db']}".replace(" ", "")
+                got, errs = cache.get(paths, name=corpus, variant=variant,
+                                      transform=_augmenter(a, c, seed), progress=progress)
+            errors.extend(e for e in errs if e is not None and c == 0)
+            for i, x in zip(idx, got, strict=True):
+                if x is None:
+                    continue
+                row = rows[i][0]
+                spk = row.get("speaker") or f"file:{row['path']}"
+                items.append(Item(x, _labels(row), spk, corpus,
+                                  spk if c == 0 else f"{spk}#aug{c}", f"{row['id']}#{c}"))
+    return items, errors
+
+
+def normalise_items(items: list[Item], cfg: dict, prior: Stats) -> list[np.ndarray]:
+    """Prepared model inputs (normalised, clipped, decimated), one per item."""
+    norm = cfg["normalization"]
+    mode = norm["mode"]
+    feats = [it.x for it in items]
+    if mode == "global":
+        per = [prior] * len(items)
+    else:
+        keys = [it.group if mode == "speaker" else f"{it.corpus}#{it.group.partition('#')[2]}"
+                for it in items]
+        table = fit_groups(feats, keys, prior=prior, prior_frames=norm["prior_frames"],
+                           mean_weight=norm["mean_weight"])
+        per = [table[k] for k in keys]
+    f = cfg["features"]
+    return [prepare(x, s, f["decimate"], f["clip"]) for x, s in zip(feats, per, strict=True)]
+
+
+def speaker_split(items: list[Item], fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """Indices (train, validation): whole speakers held out, per corpus, at least one each."""
+    rng = random.Random(seed)
+    val_speakers: set[str] = set()
+    by_corpus: dict[str, list[str]] = {}
+    for it in items:
+        lst = by_corpus.setdefault(it.corpus, [])
+        if it.speaker not in lst:
+            lst.append(it.speaker)
+    for spks in by_corpus.values():
+        spks = sorted(spks)
+        if len(spks) < 2 or fraction <= 0:
+            continue
+        k = max(1, int(round(fraction * len(spks))))
+        val_speakers.update(rng.sample(spks, min(k, len(spks) - 1)))
+    val = [i for i, it in enumerate(items) if it.speaker in val_speakers and "#aug" not in it.group]
+    train = [i for i, it in enumerate(items) if it.speaker not in val_speakers]
+    return train, val
+
+
+# --------------------------------------------------------------------------- loop
+
+
+def _targets(items: list[Item], idx) -> dict[str, torch.Tensor]:
+    out = {}
+    for name in CLASS_HEADS:
+        out[name] = torch.tensor([items[i].labels[name] for i in idx], dtype=torch.long)
+    out["naturalness"] = torch.tensor([items[i].labels["naturalness"] for i in idx],
+                                      dtype=torch.float32)
+    return out
+
+
+def _pad(inputs: list[np.ndarray], idx) -> tuple[torch.Tensor, torch.Tensor]:
+    lengths = torch.tensor([len(inputs[i]) for i in idx])
+    x = torch.zeros(len(idx), int(lengths.max()), inputs[idx[0]].shape[1])
+    for row, i in enumerate(idx):
+        x[row, : len(inputs[i])] = torch.from_numpy(inputs[i])
+    return x, lengths
+
+
+def _batches(lengths: list[int], idx: list[int], batch_size: int, rng: random.Random):
+    """Length-bucketed shuffled batches: similar lengths together, little padding."""
+    idx = list(idx)
+    rng.shuffle(idx)
+    chunk = batch_size * 20
+    batches = []
+    for s in range(0, len(idx), chunk):
+        part = sorted(idx[s : s + chunk], key=lambda i: lengths[i])
+        batches.extend(part[j : j + batch_size] for j in range(0, len(part), batch_size))
+    rng.shuffle(batches)
+    return batches
+
+
+def _logits(model, inputs, idx, batch_size=128) -> dict[str, torch.Tensor]:
+    model.eval()
+    outs: dict[str, list] = {}
+    order = sorted(idx, key=lambda i: len(inputs[i]))
+    with torch.no_grad():
+        for s in range(0, len(order), batch_size):
+            b = order[s : s + batch_size]
+            x, lengths = _pad(inputs, b)
+            for k, v in model(x, lengths).items():
+                outs.setdefault(k, []).append(v)
+    pos = {i: n for n, i in enumerate(order)}
+    back = torch.tensor([pos[i] for i in idx])
+    return {k: torch.cat(v)[back] for k, v in outs.items()}
+
+
+def fit_temperature(logits: torch.Tensor, y: torch.Tensor) -> float:
+    """Temperature minimising the validation NLL of the arousal head (grid then refine)."""
+    keep = y >= 0
+    if keep.sum() < 2:
+        return 1.0
+    logits, y = logits[keep].double(), y[keep]
+
+    def nll(t):
+        return float(torch.nn.functional.cross_entropy(logits / t, y))
+
+    grid = np.exp(np.linspace(np.log(0.25), np.log(8.0), 61))
+    best = min(grid, key=nll)
+    fine = best * np.exp(np.linspace(-0.06, 0.06, 25))
+    return float(min(fine, key=nll))
+
+
+def _ddp():
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        return None, 0, 1
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if torch.cuda.is_available() else "gloo")
+    return dist, dist.get_rank(), dist.get_world_size()
+
+
+def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_idx: list[int],
+        cfg: dict, out_dir: Path | None = None, progress: bool = True, log=None):
+    """Train; return (best model, temperature, history). Early stopping on validation UA."""
+    t = cfg["train"]
+    seed = int(t["seed"])
+    torch.manual_seed(seed)
+    random.seed(seed)
+    np.random.seed(seed)
+    dist, rank, world = _ddp()
+    tasks = {k: float(v) for k, v in cfg["tasks"].items() if float(v) > 0 or k == "arousal"}
+    m = cfg["model"]
+    model = MultiTaskLSTM(inputs[0].shape[1], m["hidden"], m["layers"], m["dropout"],
+                          m["pooling"], m["attention_dim"], tuple(tasks))
+    train_model = model
+    if dist is not None:
+        from torch.nn.parallel import DistributedDataParallel
+
+        train_model = DistributedDataParallel(model)
+    opt = torch.optim.AdamW(model.parameters(), lr=t["lr"], weight_decay=t["weight_decay"])
+    class_weights = None
+    if t["balance"]:
+        ys = np.array([items[i].labels["arousal"] for i in train_idx])
+        counts = np.array([(ys == c).sum() for c in (0, 1)], float)
+        if counts.min() > 0:
+            class_weights = {"arousal": torch.tensor(counts.sum() / (2 * counts), dtype=torch.float32)}
+    lengths = [len(x) for x in inputs]
+    rng = random.Random(seed)
+    best = (-1.0, math.inf)
+    best_state = copy.deepcopy(model.state_dict())
+    history = []
+    bad_epochs = 0
+    val_y = _targets(items, val_idx)["arousal"] if val_idx else None
+    bar = None
+    if progress and rank == 0:
+        from tqdm import tqdm
+
+        bar = tqdm(total=int(t["epochs"]), desc="epochs", unit="ep", file=sys.stderr, leave=False,
+                   mininterval=1.0)
+    for epoch in range(1, int(t["epochs"]) + 1):
+        start = time.perf_counter()
+        train_model.train()
+        batches = _batches(lengths, train_idx, int(t["batch_size"]), rng)
+        if world > 1:
+            per = len(batches) // world
+            batches = batches[rank * per : (rank + 1) * per]
+        total, parts_sum, n_b = 0.0, {}, 0
+        for b in batches:
+            x, lens = _pad(inputs, b)
+            loss, parts = multitask_loss(train_model(x, lens), _targets(items, b), tasks,
+                                         class_weights)
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), t["grad_clip"])
+            opt.step()
+            total += float(loss.detach())
+            n_b += 1
+            for k, v in parts.items():
+                parts_sum[k] = parts_sum.get(k, 0.0) + v
+        record = {"epoch": epoch, "train_loss": total / max(n_b, 1),
+                  **{f"train_{k}": v / max(n_b, 1) for k, v in parts_sum.items()}}
+        if val_idx:
+            logits = _logits(model, inputs, val_idx)["arousal"]
+            keep = val_y >= 0
+            val_loss = float(torch.nn.functional.cross_entropy(logits[keep], val_y[keep]))
+            pred = logits.argmax(1)
+            sc = ev.scores(val_y[keep].numpy(), pred[keep].numpy())
+            record.update(val_ua=sc["ua"], val_wa=sc["wa"], val_loss=val_loss)
+            key = (round(sc["ua"], 4), -val_loss)
+            improved = key > (round(best[0], 4), -best[1])
+            if improved:
+                best = (sc["ua"], val_loss)
+                best_state = copy.deepcopy(model.state_dict())
+                bad_epochs = 0
+            else:
+                bad_epochs += 1
+        else:
+            best_state = copy.deepcopy(model.state_dict())
+            improved = True
+        record["seconds"] = round(time.perf_counter() - start, 2)
+        history.append(record)
+        if rank == 0:
+            if log is not None:
+                log.write(json.dumps(record) + "\n")
+                log.flush()
+            if out_dir is not None:
+                torch.save(model.state_dict(), out_dir / "last.pt")
+                if improved:
+                    torch.save(model.state_dict(), out_dir / "best.pt")
+            if bar is not None:
+                bar.set_postfix({k: round(v, 3) for k, v in record.items()
+                                 if k in ("train_loss", "val_ua", "val_loss")})
+                bar.update(1)
+        if val_idx and bad_epochs >= int(t["patience"]) and epoch >= int(t["min_epochs"]):
+            break
+    if bar is not None:
+        bar.close()
+    model.load_state_dict(best_state)
+    model.eval()
+    temperature = 1.0
+    if val_idx:
+        temperature = fit_temperature(_logits(model, inputs, val_idx)["arousal"], val_y)
+    return model, temperature, history
+
+
+def validation_report(model, inputs, items, val_idx, temperature) -> dict:
+    """Validation metrics with ECE before and after temperature scaling."""
+    logits = _logits(model, inputs, val_idx)["arousal"]
+    y = _targets(items, val_idx)["arousal"]
+    keep = (y >= 0).numpy()
+    p_raw = torch.softmax(logits, 1)[:, 1].numpy()[keep]
+    p_cal = torch.softmax(logits / temperature, 1)[:, 1].numpy()[keep]
+    rep = ev.report(y.numpy()[keep], p_cal)
+    rep["ece_uncalibrated"] = ev.ece(p_raw, y.numpy()[keep])
+    rep["temperature"] = temperature
+    return rep
+
+
+def run(config_path: str | Path | None, overrides: dict | None = None,
+        progress: bool = True) -> dict:
+    """``ser-train``: train on the config's manifests, write checkpoints, log and model.npz."""
+    cfg = load_config(config_path, overrides)
+    torch.set_num_threads(int(cfg["train"]["threads"]))
+    out_dir = Path(cfg["output"])
+    if not out_dir.is_absolute():
+        out_dir = Path.cwd() / out_dir
+    dist, rank, world = _ddp()
+    if not cfg["data"]["train"]:
+        raise InputError(config_path or "config", "data.train lists no manifest")
+    rows = read_manifests(cfg["data"]["train"])
+    exclude = set(cfg["data"]["exclude_speakers"])
+    rows = [(r, p) for r, p in rows if r.get("speaker") not in exclude]
+    rows = [(r, p) for r, p in rows if r.get("arousal") in ev.CLASSES]
+    if rank == 0:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    if dist is not None:
+        dist.barrier()
+    items, errors = load_items(rows, cfg, progress=progress and rank == 0)
+    for e in errors:
+        if rank == 0:
+            print(f"ser-train: skipped {e}", file=sys.stderr)
+    if not items:
+        raise InputError(config_path or "config", "no readable labelled utterance")
+    train_idx, val_idx = speaker_split(items, float(cfg["data"]["val_fraction"]),
+                                       int(cfg["train"]["seed"]))
+    prior = fit_stats(items[i].x for i in train_idx if "#aug" not in items[i].group)
+    inputs = normalise_items(items, cfg, prior)
+    started = time.perf_counter()
+    log = open(out_dir / "metrics.jsonl", "w", encoding="utf-8") if rank == 0 else None
+    try:
+        model, temperature, history = fit(items, inputs, train_idx, val_idx, cfg, out_dir,
+                                          progress, log)
+    finally:
+        if log is not None:
+            log.close()
+    summary = {"train_utterances": len(train_idx), "val_utterances": len(val_idx),
+               "epochs": len(history), "seconds": round(time.perf_counter() - started, 1),
+               "world_size": world, "skipped_files": len(errors)}
+    if val_idx:
+        summary["validation"] = validation_report(model, inputs, items, val_idx, temperature)
+    norm = dict(cfg["normalization"])
+    norm["adapt"] = "speaker" if norm["mode"] == "speaker" else "none"
+    if rank == 0:
+        export(model, out_dir / "model.npz", prior, cfg["features"]["decimate"],
+               cfg["features"]["clip"], temperature, norm,
+               training={"config": cfg, **{k: v for k, v in summary.items() if k != "validation"}},
+               metrics=summary.get("validation", {}))
+        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if dist is not None:
+        dist.barrier()
+        dist.destroy_process_group()
+    return summary
+
+
+def runtime_of(model, prior: Stats, cfg: dict, temperature: float):
+    """The numpy runtime for a freshly trained model (used by the protocol runners)."""
+    norm = dict(cfg["normalization"])
+    norm["adapt"] = "speaker" if norm["mode"] == "speaker" else "none"
+    return to_runtime(model, prior, cfg["features"]["decimate"], cfg["features"]["clip"],
+                      temperature, norm)

@@ -1,0 +1,90 @@
+"""Metrics by hand, and ser-eval end to end (JSON, CSV, bad files, real corpus)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ser import evaluate as ev
+from ser.cli.evaluate import main as eval_main
+
+sf = pytest.importorskip("soundfile")
+
+
+def test_ua_wa_f1_by_hand():
+    y = [0, 0, 0, 0, 1, 1]
+    p = [0, 0, 0, 1, 1, 0]
+    s = ev.scores(y, p)
+    assert s["confusion"] == [[3, 1], [1, 1]]
+    assert s["ua"] == pytest.approx((3 / 4 + 1 / 2) / 2)
+    assert s["wa"] == pytest.approx(4 / 6)
+    f_low = 2 * (3 / 4) * (3 / 4) / (3 / 4 + 3 / 4)
+    f_high = 2 * 0.5 * 0.5 / 1.0
+    assert s["f1"] == pytest.approx((f_low + f_high) / 2)
+
+
+def test_ua_with_one_class_present_and_ece():
+    s = ev.scores([1, 1, 1], [1, 0, 1])
+    assert s["ua"] == pytest.approx(2 / 3)
+    assert ev.ece([0.9] * 10, [1] * 9 + [0]) == pytest.approx(0.0, abs=1e-9)
+    assert ev.ece([0.99] * 10, [1] * 5 + [0] * 5) == pytest.approx(0.49, abs=1e-6)
+
+
+def test_report_per_corpus():
+    rep = ev.report([0, 1, 0, 1], [0.1, 0.9, 0.8, 0.7], ["a", "a", "b", "b"])
+    assert rep["per_corpus"]["a"]["ua"] == 1.0 and rep["per_corpus"]["b"]["ua"] == 0.5
+    assert "corpus" in ev.format_report(rep)
+
+
+def _tone(f0, amp, seconds=0.8):
+    t = np.arange(int(seconds * 16000)) / 16000
+    return (amp * np.sin(2 * np.pi * f0 * t)).astype(np.float32)
+
+
+def test_cli_json_csv_and_unreadable(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    sf.write(tmp_path / "a.wav", _tone(300, 0.5), 16000)
+    sf.write(tmp_path / "b.wav", _tone(120, 0.05), 16000)
+    (tmp_path / "broken.wav").write_bytes(b"RIFF....nonsense")
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("path,arousal,speaker\na.wav,high,s1\nb.wav,low,s1\n"
+                        "broken.wav,high,s2\nb.wav,maybe,s1\n")
+    code = eval_main([str(manifest), "--json"])
+    out = capsys.readouterr()
+    assert code == 2  # one file failed: reported, skipped, non-zero at the end
+    assert "broken.wav" in out.err
+    result = json.loads(out.out)
+    assert result["n"] == 2 and result["failed"] == 1 and result["skipped_unlabelled"] == 1
+    assert set(result) >= {"ua", "wa", "f1", "n", "per_corpus"}
+    assert list(result["per_corpus"]) == ["m"]
+    # the readable files alone: exit 0, readable table
+    manifest.write_text("path,arousal\na.wav,high\nb.wav,low\n")
+    assert eval_main([str(manifest), "--adapt", "none"]) == 0
+    text = capsys.readouterr().out
+    assert "UA" in text and "confusion" in text
+
+
+def test_cli_bad_manifest_is_one_line(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "ser.cli.evaluate", str(tmp_path / "none.jsonl")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2
+    assert r.stderr.strip().count("\n") == 0 and "ser-eval" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_shipped_model_on_real_emodb_sample(corpora_root, tmp_path, monkeypatch):
+    """Sanity of the shipped model on 40 EmoDB files (seen in training: not a benchmark)."""
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    from ser import manifest as mf
+
+    rows = mf.read(mf.REPO_ROOT / "data_manifests" / "emodb.jsonl")
+    rows = [r for r in rows if r["arousal"] in ("high", "low")][::12]
+    sample = tmp_path / "emodb_sample.jsonl"
+    sample.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    result = ev.evaluate_manifest(sample, data_root=corpora_root)
+    assert not result.failures
+    assert result.result["n"] == len(rows) and result.result["ua"] > 0.8

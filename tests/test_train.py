@@ -1,0 +1,152 @@
+"""ser-train on a tiny synthetic corpus: reproducible, logged, checkpointed, DDP on 2 CPUs."""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+sf = pytest.importorskip("soundfile")
+
+from ser import train  # noqa: E402
+from ser.cli.train import main as train_main  # noqa: E402
+from ser.errors import InputError  # noqa: E402
+from ser.runtime import ArousalModel  # noqa: E402
+
+SR = 16000
+
+
+def make_corpus(root: Path, speakers: int = 4, per_class: int = 5, seconds: float = 0.6) -> Path:
+    """High arousal: loud, high, wobbling pitch; low: soft, low, steady. One JSON Lines manifest."""
+    rng = np.random.default_rng(0)
+    rows = []
+    t = np.arange(int(seconds * SR)) / SR
+    for s in range(speakers):
+        base = 110.0 * (1.6 if s % 2 else 1.0)
+        for arousal in ("high", "low"):
+            for k in range(per_class):
+                if arousal == "high":
+                    f0 = base * 1.5 * (1 + 0.08 * np.sin(2 * np.pi * 5 * t))
+                    amp = 0.5
+                else:
+                    f0, amp = base * np.ones_like(t), 0.08
+                phase = 2 * np.pi * np.cumsum(f0) / SR
+                y = sum(np.sin(h * phase) / h for h in range(1, 5)) * amp / 2
+                y = y + 0.003 * rng.standard_normal(len(t))
+                rel = f"spk{s}/{arousal}{k}.wav"
+                (root / rel).parent.mkdir(parents=True, exist_ok=True)
+                sf.write(root / rel, y.astype(np.float32), SR)
+                rows.append({"id": f"s{s}_{arousal}{k}", "path": rel, "duration": seconds,
+                             "speaker": f"toy_{s}", "gender": "male" if s % 2 == 0 else "female",
+                             "corpus": "toy", "language": "xx",
+                             "emotion": "angry" if arousal == "high" else "sad",
+                             "arousal": arousal,
+                             "valence": "negative", "naturalness": None})
+    manifest = root / "toy.jsonl"
+    manifest.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return manifest
+
+
+def write_config(tmp_path: Path, manifest: Path, out: Path, epochs: int = 3) -> Path:
+    cfg = tmp_path / f"cfg_{out.name}.yaml"
+    cfg.write_text(
+        f"data:\n  train: [{manifest}]\n  val_fraction: 0.25\n"
+        "augment:\n  copies: 1\n"
+        f"train:\n  epochs: {epochs}\n  batch_size: 8\n  patience: 10\n  seed: 3\n"
+        f"output: {out}\n")
+    return cfg
+
+
+@pytest.fixture()
+def corpus(tmp_path, monkeypatch):
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    return make_corpus(tmp_path / "data")
+
+
+def _records(path: Path):
+    out = [json.loads(line) for line in path.read_text().splitlines()]
+    for r in out:
+        r.pop("seconds")
+    return out
+
+
+def test_train_is_reproducible_and_writes_everything(tmp_path, corpus):
+    a = train.run(write_config(tmp_path, corpus, tmp_path / "a"), progress=False)
+    b = train.run(write_config(tmp_path, corpus, tmp_path / "b"), progress=False)
+    assert b["epochs"] == a["epochs"]
+    assert a["epochs"] == 3 and a["val_utterances"] == 10 and a["train_utterances"] == 60
+    assert _records(tmp_path / "a/metrics.jsonl") == _records(tmp_path / "b/metrics.jsonl")
+    state = torch.load(tmp_path / "a/best.pt", weights_only=True)
+    assert "lstm.weight_ih_l0" in state
+    assert (tmp_path / "a/last.pt").exists()
+    ma, mb = ArousalModel.load(tmp_path / "a/model.npz"), ArousalModel.load(tmp_path / "b/model.npz")
+    for k in ma.w:
+        assert np.array_equal(ma.w[k], mb.w[k]), k
+    assert ma.config["normalization"]["adapt"] == "speaker"
+    assert 0.05 < ma.temperature < 20
+    summary = json.loads((tmp_path / "a/summary.json").read_text())
+    assert 0.0 <= summary["validation"]["ece"] <= 1.0
+
+
+def test_learns_the_toy_task(tmp_path, corpus):
+    summary = train.run(write_config(tmp_path, corpus, tmp_path / "c", epochs=12), progress=False)
+    assert summary["validation"]["ua"] >= 0.9
+
+
+def test_temperature_scaling_fixes_overconfidence():
+    g = torch.Generator().manual_seed(0)
+    y = torch.randint(0, 2, (400,), generator=g)
+    clean = (2 * y - 1).float() * 1.0 + torch.randn(400, generator=g)
+    logits = torch.stack([-clean, clean], 1) * 6.0  # six times too confident
+    t = train.fit_temperature(logits, y)
+    assert 3.0 < t < 12.0
+
+
+def test_config_errors(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("modle: {}\n")
+    with pytest.raises(InputError, match="unknown config section"):
+        train.load_config(bad)
+    bad.write_text("normalization: {mode: per_planet}\n")
+    with pytest.raises(InputError, match="normalization.mode"):
+        train.load_config(bad)
+    bad.write_text("data: [unclosed\n")
+    with pytest.raises(InputError, match="YAML"):
+        train.load_config(bad)
+    assert train_main([str(tmp_path / "missing.yaml")]) == 2
+
+
+def test_speaker_split_is_disjoint(corpus):
+    rows = train.read_manifests([corpus])
+    items, errors = train.load_items(rows, train.load_config(None), copies=0)
+    tr, va = train.speaker_split(items, 0.25, 0)
+    assert not errors and tr and va
+    assert not {items[i].speaker for i in tr} & {items[i].speaker for i in va}
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_torchrun_two_cpu_processes(tmp_path, corpus):
+    out = tmp_path / "ddp"
+    cfg = write_config(tmp_path, corpus, out, epochs=2)
+    env = dict(os.environ, CUDA_VISIBLE_DEVICES="", OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
+           "--master_addr", "127.0.0.1", "--master_port", str(_free_port()),
+           "-m", "ser.cli.train", str(cfg), "--quiet"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=240)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["world_size"] == 2
+    assert len((out / "metrics.jsonl").read_text().splitlines()) == 2
+    assert ArousalModel.load(out / "model.npz").config["hidden"] == 128
