@@ -1,0 +1,73 @@
+"""``pddl-plan DOMAIN PROBLEM [--time-limit S] [--first] [--json]``.
+
+The best plan found goes to stdout in IPC format (or as one JSON object with
+``--json``); statistics and each improvement go to stderr. Exit codes:
+0 a plan was printed; 1 proved unsolvable (the search space is exhausted);
+3 no plan within the time limit; 2 bad input (one line naming file:line:col);
+130 interrupted (the best plan so far, if any, is still printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from .errors import EXIT_INTERRUPTED, guard
+from .ground import ground
+from .pddl import load
+from .search import NoPlanError, Unsolvable, plan
+
+EXIT_PLAN, EXIT_UNSOLVABLE, EXIT_TIMEOUT = 0, 1, 3
+
+
+def _emit(p, as_json: bool) -> None:
+    if as_json:
+        steps = [{"time": s.time, "action": s.name, "args": list(s.args), "duration": s.duration}
+                 for s in p.steps]
+        print(json.dumps({"makespan": p.makespan, "steps": steps, "stats": p.stats}))
+    else:
+        sys.stdout.write(p.to_ipc())
+    sys.stdout.flush()
+
+
+@guard("pddl-plan")
+def plan_main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="pddl-plan", description=__doc__.split("\n\n")[0])
+    ap.add_argument("domain")
+    ap.add_argument("problem")
+    ap.add_argument("--time-limit", type=float, default=60.0, help="seconds (default 60)")
+    ap.add_argument("--first", action="store_true", help="stop at the first plan (no anytime improvement)")
+    ap.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+    args = ap.parse_args(argv)
+    t0 = time.monotonic()
+    domain, problem = load(args.domain, args.problem)
+    task = ground(domain, problem)
+    print(f";; grounded {len(task.actions)} actions, {len(task.atoms)} atoms, {len(task.fluents)} fluents "
+          f"in {time.monotonic() - t0:.2f} s", file=sys.stderr)
+    best = []
+
+    def improved(p):
+        best.append(p)
+        print(f";; plan {len(best)}: makespan {p.makespan:.3f}, {len(p)} actions, "
+              f"at {time.monotonic() - t0:.2f} s", file=sys.stderr, flush=True)
+
+    try:
+        result = plan(task, time_limit=max(0.0, args.time_limit - (time.monotonic() - t0)),
+                      anytime=not args.first, on_plan=improved)
+    except NoPlanError as exc:
+        print(f"pddl-plan: no plan: {exc.reason}: {exc}", file=sys.stderr)
+        return EXIT_UNSOLVABLE if isinstance(exc, Unsolvable) else EXIT_TIMEOUT
+    except KeyboardInterrupt:
+        if best:
+            _emit(best[-1], args.json)
+        print("pddl-plan: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(";; " + " ".join(f"{k}={v}" for k, v in result.stats.items()), file=sys.stderr)
+    _emit(result, args.json)
+    return EXIT_PLAN
+
+
+if __name__ == "__main__":
+    sys.exit(plan_main())

@@ -1,0 +1,261 @@
+"""A temporal, numeric relaxed-plan heuristic (h_FF over a time-ordered relaxed exploration).
+
+Each durative action becomes one relaxed action that needs its start, invariant and
+end conditions (minus what its own start adds) and adds its start effects at once
+and its end effects one duration later; running actions add their end effects when
+they finish. Numeric fluents are relaxed to intervals (Metric-FF style): effects
+only widen them, a condition is reached when its interval can satisfy it, and
+effects may be repeated when one application is not enough. The exploration is a
+Dijkstra over earliest times, so it gives both a relaxed plan (its size guides the
+search; its first actions are the preferred ones) and a critical-path time estimate.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+from ..task import Task, evaluate, fluents_of, uses_duration
+
+INF = math.inf
+MAX_REPEATS = 40
+
+
+def _mul(a, b, c, d):
+    ps = [x * y if not ((x == 0 and abs(y) == INF) or (y == 0 and abs(x) == INF)) else 0.0
+          for x, y in ((a, c), (a, d), (b, c), (b, d))]
+    return min(ps), max(ps)
+
+
+def interval(e, lo, hi, dlo, dhi):
+    kind = e[0]
+    if kind == "c":
+        return e[1], e[1]
+    if kind == "f":
+        return lo[e[1]], hi[e[1]]
+    if kind == "d":
+        return dlo, dhi
+    if kind == "neg":
+        a, b = interval(e[1], lo, hi, dlo, dhi)
+        return -b, -a
+    a, b = interval(e[1], lo, hi, dlo, dhi)
+    c, d = interval(e[2], lo, hi, dlo, dhi)
+    if kind == "+":
+        return a + c, b + d
+    if kind == "-":
+        return a - d, b - c
+    if kind == "*":
+        return _mul(a, b, c, d)
+    if c <= 0 <= d:
+        return -INF, INF
+    return _mul(a, b, 1 / d, 1 / c)
+
+
+def satisfiable(cond, lo, hi, dlo, dhi) -> bool:
+    a, b = interval(cond[1], lo, hi, dlo, dhi)
+    if a != a or b != b:
+        return False
+    op = cond[0]
+    if op == ">=":
+        return b >= -1e-9
+    if op == ">":
+        return b > 1e-9
+    if op == "<=":
+        return a <= 1e-9
+    if op == "<":
+        return a < -1e-9
+    return a <= 1e-9 and b >= -1e-9
+
+
+class RelaxedPlanHeuristic:
+    """Precomputed relaxed actions of a Task; ``__call__`` evaluates one search state."""
+
+    def __init__(self, task: Task):
+        self.task = task
+        na = len(task.atoms)
+        conds: dict = {}
+
+        def cid(c):
+            if c not in conds:
+                conds[c] = na + len(conds)
+            return conds[c]
+
+        self.pre, self.start_add, self.end_add, self.num_eff, self.dur_const = [], [], [], [], []
+        self.users: list[list[int]] = [[] for _ in range(na)]
+        for a in task.actions:
+            s, inv, e = a.start.condition, a.invariant, a.end.condition
+            atoms = s.pos | inv.pos | (e.pos - a.start.effect.add)
+            nums = {cid(c) for c in s.num + inv.num + e.num}
+            self.pre.append(tuple(atoms) + tuple(nums))
+            sa, ea, ne = set(a.start.effect.add), set(a.end.effect.add), []
+            for snap, adds in ((a.start, sa), (a.end, ea)):
+                ne += list(snap.effect.num)
+                for _, eff in snap.effect.conditional:
+                    adds |= eff.add
+                    ne += list(eff.num)
+            self.start_add.append(tuple(sa))
+            self.end_add.append(tuple(ea))
+            self.num_eff.append(tuple(ne))
+            const = all(x[0] == "c" for _, x in a.duration)
+            self.dur_const.append(task.duration_bounds(a, ()) if const else None)
+        self.goal = tuple(task.goal.pos) + tuple(cid(c) for c in task.goal.num)
+        self.conds = [None] * len(conds)
+        for c, i in conds.items():
+            self.conds[i - na] = c
+        self.n_atoms = na
+        self.n_facts = na + len(conds)
+        self.users += [[] for _ in conds]
+        for i, pre in enumerate(self.pre):
+            for f in pre:
+                self.users[f].append(i)
+        self.cond_by_fluent: dict[int, list[int]] = {}
+        for i, c in enumerate(self.conds):
+            for f in fluents_of(c[1], set()):
+                self.cond_by_fluent.setdefault(f, []).append(na + i)
+        self.cond_uses_d = [uses_duration(c[1]) for c in self.conds]
+        self.no_pre = [i for i, p in enumerate(self.pre) if not p]
+
+    def _duration(self, i, values):
+        b = self.dur_const[i]
+        if b is None:
+            b = self.task.duration_bounds(self.task.actions[i], values)
+        lo, hi = b
+        if lo > hi:
+            return None
+        return max(lo, 0.001), hi
+
+    def __call__(self, atoms, values, running, now: float = 0.0):
+        """(h_ff, h_time, preferred action ids, running-needed flag); h_ff is inf at dead ends.
+
+        ``running``: sequence of (end_time, action_id, duration).
+        """
+        na = self.n_atoms
+        ftime = [INF] * self.n_facts
+        sup = [-1] * self.n_facts
+        reps = {}
+        atime = [INF] * len(self.pre)
+        need = [len(p) for p in self.pre]
+        lo, hi = list(values), list(values)
+        heap: list = []
+        for p in atoms:
+            ftime[p] = 0.0
+            heap.append((0.0, p))
+        for i, c in enumerate(self.conds):
+            if satisfiable(c, lo, hi, 0.001, INF):
+                ftime[na + i] = 0.0
+                heap.append((0.0, na + i))
+        heapq.heapify(heap)
+        dur = {}
+        pending_num = []  # (time, action) for numeric effects of fired actions
+
+        def fire(i, t):
+            atime[i] = t
+            d = self._duration(i, values)
+            if d is None:
+                return
+            dur[i] = d
+            for p in self.start_add[i]:
+                if t < ftime[p]:
+                    ftime[p], sup[p] = t, i
+                    heapq.heappush(heap, (t, p))
+            te = t + d[0]
+            for p in self.end_add[i]:
+                if te < ftime[p]:
+                    ftime[p], sup[p] = te, i
+                    heapq.heappush(heap, (te, p))
+            if self.num_eff[i]:
+                pending_num.append(i)
+                widen(i, te, 1)
+
+        def widen(i, t, rep):
+            dlo, dhi = dur[i]
+            touched = set()
+            for op, f, e in self.num_eff[i]:
+                a, b = interval(e, lo, hi, dlo, dhi)
+                if a != a or b != b:
+                    continue
+                if op == "increase":
+                    nlo, nhi = lo[f] + a, hi[f] + b
+                elif op == "decrease":
+                    nlo, nhi = lo[f] - b, hi[f] - a
+                elif op == "assign":
+                    nlo, nhi = a, b
+                else:  # scale-up / scale-down: let the range open up
+                    nlo, nhi = -INF, INF
+                if nlo < lo[f] or nhi > hi[f]:
+                    lo[f], hi[f] = min(lo[f], nlo), max(hi[f], nhi)
+                    touched.add(f)
+            for f in touched:
+                for c in self.cond_by_fluent.get(f, ()):
+                    if ftime[c] == INF and satisfiable(self.conds[c - na], lo, hi, 0.001, INF):
+                        ftime[c], sup[c] = t, i
+                        if rep > 1:
+                            reps[c] = rep
+                        heapq.heappush(heap, (t, c))
+            return bool(touched)
+
+        for end_time, i, _ in running:
+            te = max(0.0, end_time - now)
+            for p in self.end_add[i]:
+                if te < ftime[p]:
+                    ftime[p], sup[p] = te, -2 - i
+                    heapq.heappush(heap, (te, p))
+        for i in self.no_pre:
+            fire(i, 0.0)
+        goal = self.goal
+        rounds = 1
+        while True:
+            while heap:
+                t, p = heapq.heappop(heap)
+                if t > ftime[p]:
+                    continue
+                for i in self.users[p]:
+                    need[i] -= 1
+                    if need[i] == 0:
+                        fire(i, t)
+            if all(ftime[g] < INF for g in goal) or not pending_num or rounds >= MAX_REPEATS:
+                break
+            rounds += 1
+            changed = False
+            for i in list(pending_num):
+                changed |= widen(i, atime[i] + rounds * dur[i][0], rounds)
+            if not changed:
+                break
+        if any(ftime[g] == INF for g in goal):
+            return INF, INF, (), False
+        # relaxed plan extraction
+        count: dict[int, int] = {}
+        expanded = set()
+        seen = set()
+        stack = list(goal)
+        running_needed = False
+        while stack:
+            p = stack.pop()
+            if p in seen:
+                continue
+            seen.add(p)
+            if ftime[p] == 0.0 and sup[p] == -1:
+                continue
+            s = sup[p]
+            if s <= -2:
+                running_needed = True
+                continue
+            if s < 0:
+                continue
+            r = reps.get(p, 1)
+            if count.get(s, 0) < r:
+                count[s] = r
+            if s not in expanded:
+                expanded.add(s)
+                stack.extend(self.pre[s])
+        h_time = max([ftime[g] for g in goal] + [e - now for e, _, _ in running] + [0.0])
+        preferred = tuple(a for a in count if atime[a] == 0.0)
+        return sum(count.values()), h_time, preferred, running_needed
+
+
+def linear_in(e, f: int, values, duration=math.nan):
+    """(alpha, beta) with e == alpha + beta * values[f] near ``values`` (for duration choice)."""
+    v0 = evaluate(e, values, duration)
+    bumped = list(values)
+    bumped[f] = values[f] + 1.0
+    return v0 - (evaluate(e, bumped, duration) - v0) * values[f], evaluate(e, bumped, duration) - v0

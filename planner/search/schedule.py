@@ -1,0 +1,132 @@
+"""From a searched sequence of happenings to the earliest valid timing, and a ground checker.
+
+The search returns happenings in an order that it checked step by step. Any two
+that interfere (one writes what the other reads or writes, invariants counted as
+read at both ends) keep their order and are at least EPSILON apart; others commute,
+so each happening may move to the earliest time those orderings allow. Start times
+are rounded up to the 1 ms grid so that the IPC text says exactly what was meant.
+``check`` re-simulates a timed plan on the ground task under PDDL 2.1 semantics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from ..task import EPSILON, Task, apply
+
+SEP = "sep"  # marks an ordering edge: EPSILON, plus 1 us after an off-grid time (safe printing)
+
+
+def ceil_ms(t: float) -> float:
+    return math.ceil(t * 1000.0 - 1e-6) / 1000.0
+
+
+def _on_grid(t: float) -> bool:
+    return abs(t * 1000.0 - round(t * 1000.0)) < 1e-6
+
+
+@dataclass(frozen=True)
+class Happening:
+    kind: str  # "start" | "end" | "inst"
+    action: int
+    time: float
+    duration: float
+    fixed: bool = False  # the end of an action already running when planning began
+
+
+def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happening]:
+    """Earliest start times that keep every interfering pair in order (see module doc)."""
+    snaps = [task.actions[h.action].start if h.kind != "end" else task.actions[h.action].end for h in seq]
+    n = len(seq)
+    preds: list[list[tuple[int, object]]] = [[] for _ in range(n)]
+    start_of: dict[int, int] = {}
+    open_starts: dict[int, list[int]] = {}
+    for j, h in enumerate(seq):
+        for i in range(j):
+            if snaps[i].interferes(snaps[j]):
+                preds[j].append((i, SEP))
+        if h.kind == "start":
+            open_starts.setdefault(h.action, []).append(j)
+        elif h.kind == "end" and not h.fixed:
+            i = open_starts[h.action].pop(0)
+            start_of[j] = i
+            preds[j].append((i, h.duration))
+            preds[i].append((j, -h.duration))
+    times = [h.time if h.fixed else now for h in seq]
+    for _ in range(4 * n + 4):
+        changed = False
+        for j, h in enumerate(seq):
+            if h.fixed:
+                continue
+            lb = now
+            for i, w in preds[j]:
+                if w is SEP:
+                    w = EPSILON if _on_grid(times[i]) else EPSILON + 1e-6
+                lb = max(lb, times[i] + w)
+            if h.kind != "end":
+                lb = ceil_ms(lb)
+            if lb > times[j] + 1e-12:
+                times[j], changed = lb, True
+        if not changed:
+            break
+    else:
+        return seq
+    return [Happening(h.kind, h.action, t, h.duration, h.fixed) for h, t in zip(seq, times)]
+
+
+def check(task: Task, seq: list[Happening], atoms=None, values=None, running=()) -> str | None:
+    """None if the timed happenings are valid from the given state, else the first failure.
+
+    ``running``: (end_time, action, duration) of actions already running at the start.
+    """
+    atoms = task.init_atoms if atoms is None else atoms
+    values = task.init_values if values is None else values
+    active: dict[int, tuple[float, float]] = {a: (d, e - d) for e, a, d in running}
+    events = sorted(seq, key=lambda h: h.time)
+    last: list[tuple[float, object]] = []
+    for h in events:
+        act = task.actions[h.action]
+        snap = act.end if h.kind == "end" else act.start
+        for t, other in last:
+            if h.time - t < EPSILON - 1e-6 and snap.interferes(other) and other is not snap:
+                return f"{act.label()} {h.kind} at {h.time:.6f} interferes with a happening at {t:.6f}"
+        last = [(t, s) for t, s in last if h.time - t < EPSILON] + [(h.time, snap)]
+        if h.kind == "start":
+            if h.action in active:
+                return f"{act.label()} starts at {h.time:.6f} while already running"
+            lo, hi = task.duration_bounds(act, values)
+            if not (lo - 1e-6 <= h.duration <= hi + 1e-6) or h.duration <= 0:
+                return f"{act.label()} duration {h.duration} outside [{lo}, {hi}]"
+        if not snap.condition.test(atoms, values, h.duration):
+            return f"{act.label()} {h.kind} condition fails at {h.time:.6f}"
+        atoms, values = apply(snap.effect, atoms, values, h.duration)
+        if h.kind == "start" and act.durative:
+            active[h.action] = (h.duration, h.time)
+        elif h.kind == "end":
+            d, t0 = active.pop(h.action, (h.duration, math.nan))
+            if not abs(t0 + d - h.time) < 1e-6:
+                return f"{act.label()} ends at {h.time:.6f}, not at its start + duration"
+        for a, (d, _) in active.items():
+            if not task.actions[a].invariant.test(atoms, values, d):
+                return f"{task.actions[a].label()} over-all condition broken at {h.time:.6f}"
+    if active:
+        return "actions still running at the end"
+    if not task.goal.test(atoms, values):
+        return "goal not reached"
+    return None
+
+
+def happenings_of(task: Task, plan, running=()) -> list[Happening]:
+    """A Plan's steps (plus ends of already-running actions) as timed happenings."""
+    out = [Happening("end", a, e, d, fixed=True) for e, a, d in running]
+    for s in plan.steps:
+        a = task.action_index.get((s.name, tuple(s.args)))
+        if a is None:
+            raise ValueError(f"unknown ground action ({s.name} {' '.join(s.args)})")
+        if not a.durative:
+            out.append(Happening("inst", a.index, s.time, 0.0))
+            continue
+        out.append(Happening("start", a.index, s.time, s.duration))
+        out.append(Happening("end", a.index, s.time + s.duration, s.duration))
+    return out

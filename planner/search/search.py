@@ -1,0 +1,471 @@
+"""Forward search over decision epochs (TFD/Sapa style), anytime, from any mid-execution state.
+
+A search state is the world (atoms, fluent values), the running actions with their
+fixed end times, and the current time. Successors either start an applicable action
+now (with one of a few candidate durations when the duration is free) or let time
+advance to the next pending end. Every happening is checked when it is made: its
+conditions, the invariants of everything running, and EPSILON separation from
+interfering happenings. The first plan comes from greedy best-first search
+(lazy, with preferred operators from the relaxed plan); then, until the time
+limit, weighted A* runs with falling weights, each bounded by the best makespan.
+Plans are compressed to earliest start times before they are compared.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import time as _time
+
+from ..plan import Plan, Step
+from ..state import State
+from ..task import EPSILON, TOLERANCE, Task, apply, uses_duration
+from .heuristic import INF, RelaxedPlanHeuristic, linear_in
+from .schedule import Happening, check, compress
+
+
+class NoPlanError(Exception):
+    """No plan was found; ``reason`` is 'unsolvable' or 'timeout'."""
+
+    reason = "no plan"
+
+
+class Unsolvable(NoPlanError):
+    reason = "unsolvable"
+
+
+class Timeout(NoPlanError):
+    reason = "timeout"
+
+
+class Node:
+    __slots__ = ("atoms", "values", "running", "time", "recent", "parent", "step")
+
+    def __init__(self, atoms, values, running, time, recent, parent, step):
+        self.atoms, self.values, self.running, self.time = atoms, values, running, time
+        self.recent, self.parent, self.step = recent, parent, step
+
+    def key(self):
+        return (self.atoms, self.values,
+                tuple((a, round(e - self.time, 6), d) for e, a, d, _ in self.running))
+
+
+class Searcher:
+    """Search machinery shared by the first-plan and the improving searches."""
+
+    def __init__(self, task: Task):
+        self.task = task
+        self.h = RelaxedPlanHeuristic(task)
+        self.by_atom: dict[int, list[int]] = {}
+        self.free: list[int] = []
+        for a in task.actions:
+            pos = a.start.condition.pos
+            if pos:
+                self.by_atom.setdefault(min(pos), []).append(a.index)
+            else:
+                self.free.append(a.index)
+        # duration-dependent numeric effects, for choosing durations
+        self.dur_effects: dict[int, list] = {}
+        for a in task.actions:
+            effs = [(op, f, e) for snap in (a.start, a.end) for op, f, e in snap.effect.num
+                    if uses_duration(e) and op in ("increase", "decrease", "assign")]
+            if effs:
+                self.dur_effects[a.index] = effs
+        self.expanded = self.generated = self.evaluated = 0
+
+    # ------------------------------------------------------------ successors
+    def applicable(self, node: Node):
+        atoms = node.atoms
+        running = {a for _, a, _, _ in node.running}
+        cands = list(self.free)
+        for p in atoms:
+            cands += self.by_atom.get(p, ())
+        for i in cands:
+            a = self.task.actions[i]
+            if i in running:
+                continue
+            c = a.start.condition
+            if c.pos <= atoms and not (c.neg & atoms):
+                yield a
+
+    def durations(self, a, values) -> list[float]:
+        lo, hi = self.task.duration_bounds(a, values)
+        if not a.durative:
+            return [0.0]
+        if lo > hi + TOLERANCE or hi <= 0:
+            return []
+        if hi - lo <= TOLERANCE:
+            return [hi]
+        lo = max(lo, EPSILON)
+        out = {math.ceil(lo * 1000 - 1e-6) / 1000}
+        if hi < INF:
+            out.add(math.floor(hi * 1000 + 1e-6) / 1000)
+        for op, f, e in self.dur_effects.get(a.index, ()):
+            for c in self.h.cond_by_fluent.get(f, ()):
+                cond = self.h.conds[c - self.h.n_atoms]
+                alpha, beta = linear_in(cond[1], f, values)
+                if beta == 0 or beta != beta:
+                    continue
+                target = -alpha / beta
+                e0, e1 = _eval_d(e, values, 0.0), _eval_d(e, values, 1.0)
+                slope = e1 - e0
+                if slope == 0 or slope != slope:
+                    continue
+                if op == "increase":
+                    d = (target - values[f] - e0) / slope
+                elif op == "decrease":
+                    d = (values[f] - target - e0) / slope
+                else:
+                    d = (target - e0) / slope
+                for x in (math.floor(d * 1000) / 1000, math.ceil(d * 1000 + 1e-6) / 1000 + 0.001):
+                    if lo - TOLERANCE <= x <= hi + TOLERANCE and x > 0:
+                        out.add(round(x, 3))
+        return sorted(out)[:8]
+
+    def successors(self, node: Node):
+        """Operators: ("start", action, duration) and ("end",).
+
+        Starts at one epoch that do not interfere commute; only the increasing order
+        of action ids is generated (the other orders reach the same state).
+        """
+        last = node.step
+        same_epoch = last is not None and last[0] == "start" and abs(last[2] - node.time) <= TOLERANCE
+        for a in self.applicable(node):
+            if same_epoch and a.index < last[1] and \
+                    not a.start.interferes(self.task.actions[last[1]].start):
+                continue
+            for d in self.durations(a, node.values):
+                yield ("start", a.index, d)
+        if node.running:
+            yield ("end",)
+
+    def apply(self, node: Node, op) -> Node | None:
+        """The successor, or None when the happening breaks a condition or separation."""
+        task = self.task
+        if op[0] == "end":
+            end, i, d, s = node.running[0]
+            a = task.actions[i]
+            t = end
+            if t < node.time - TOLERANCE:
+                return None
+            for tr, j, kind in node.recent:
+                if t - tr < EPSILON - 1e-6 and _snap(task, j, kind).interferes(a.end):
+                    return None
+            if not a.end.condition.test(node.atoms, node.values, d):
+                return None
+            atoms, values = apply(a.end.effect, node.atoms, node.values, d)
+            running = node.running[1:]
+            kind = "end"
+        else:
+            _, i, d = op
+            a = task.actions[i]
+            t = node.time
+            for tr, j, kind in node.recent:
+                if t - tr < EPSILON - 1e-6 and _snap(task, j, kind).interferes(a.start):
+                    t = max(t, tr + EPSILON)
+            if node.running and t > node.running[0][0] + TOLERANCE:
+                return None
+            atoms, values = apply(a.start.effect, node.atoms, node.values, d)
+            if a.durative:
+                if not a.invariant.test(atoms, values, d):
+                    return None
+                running = tuple(sorted(node.running + ((t + d, i, d, t),)))
+                kind = "start"
+            else:
+                running, kind = node.running, "inst"
+        for _, j, dj, _ in running:
+            if not task.actions[j].invariant.test(atoms, values, dj):
+                return None
+        recent = tuple(r for r in node.recent if t - r[0] < EPSILON) + ((t, i, kind),)
+        return Node(atoms, values, running, t, recent, node, (kind, i, t, d))
+
+    def is_goal(self, node: Node) -> bool:
+        return not node.running and self.task.goal.test(node.atoms, node.values)
+
+    def evaluate(self, node: Node):
+        self.evaluated += 1
+        run = [(e, a, d) for e, a, d, _ in node.running]
+        return self.h(node.atoms, node.values, run, node.time)
+
+    # ----------------------------------------------------------------- search
+    def ehc(self, root: Node, deadline: float, max_plateau: int = 3000):
+        """Enforced hill-climbing (FF): breadth-first from the current node to a better h.
+
+        Helpful successors (relaxed-plan starts, ends) first, all successors if that fails.
+        Fast on the IPC domains; incomplete, so callers fall back to gbfs.
+        """
+        node, h = root, self.evaluate(root)
+        if h[0] == INF:
+            return None
+        while not self.is_goal(node):
+            step = None
+            for helpful_only in (True, False):
+                step = self._climb(node, h, deadline, helpful_only, max_plateau)
+                if step is not None:
+                    break
+            if step is None:  # a wide plateau: best-first search from here, then from the root
+                goal, _ = self.eager(node, deadline)
+                return goal
+            node, h = step
+        return node
+
+    def _climb(self, start: Node, h0, deadline, helpful_only, limit):
+        frontier = [(start, h0)]
+        seen = {start.key()}
+        while frontier and len(seen) < limit:
+            nxt = []
+            for node, h in frontier:
+                preferred = set(h[2])
+                for op in self.successors(node):
+                    if helpful_only and op[0] == "start" and op[1] not in preferred:
+                        continue
+                    child = self.apply(node, op)
+                    self.generated += 1
+                    if child is None:
+                        continue
+                    k = child.key()
+                    if k in seen:
+                        continue
+                    seen.add(k)
+                    self.expanded += 1
+                    if self.is_goal(child):
+                        return child, (0, 0.0, (), False)
+                    hc = self.evaluate(child)
+                    if hc[0] == INF:
+                        continue
+                    if hc[0] < h0[0]:
+                        return child, hc
+                    nxt.append((child, hc))
+                if _time.monotonic() > deadline:
+                    return None
+            frontier = nxt
+        return None
+
+    def gbfs(self, root: Node, deadline: float, bound: float = INF, weight: float | None = None):
+        """Lazy best-first search with a preferred-operator queue.
+
+        weight None: greedy on h_FF. Otherwise f = time + weight * h_time (bounded by ``bound``).
+        Returns (goal node or None, exhausted flag).
+        """
+        counter = itertools.count()
+        queues: tuple[list, list] = ([], [])
+        closed: dict = {}
+        h0 = self.evaluate(root)
+        if h0[0] == INF:
+            return None, True
+        best_h = h0[0]
+        boost = 0
+
+        def push(node, h, preferred, running_needed):
+            for op in self.successors(node):
+                pref = (op[0] == "end" and (running_needed or not preferred)) or \
+                       (op[0] == "start" and op[1] in preferred)
+                if weight is None:
+                    key = (h[0], 0 if pref else 1, -next(counter))
+                else:
+                    key = (node.time + weight * h[1], h[0], next(counter))
+                entry = (key, node, op)
+                heapq.heappush(queues[1], entry)
+                if pref:
+                    heapq.heappush(queues[0], entry)
+                self.generated += 1
+
+        if self.is_goal(root):
+            return root, False
+        push(root, h0, set(h0[2]), h0[3])
+        closed[root.key()] = root.time
+        turn = 0
+        while queues[0] or queues[1]:
+            if (self.expanded & 255) == 0 and _time.monotonic() > deadline:
+                return None, False
+            turn += 1
+            use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
+            if not queues[use]:
+                use = 1 - use
+            boost = max(0, boost - 1)
+            _, parent, op = heapq.heappop(queues[use])
+            node = self.apply(parent, op)
+            if node is None:
+                continue
+            k = node.key()
+            if closed.get(k, INF) <= node.time + TOLERANCE:
+                continue
+            closed[k] = node.time
+            self.expanded += 1
+            if self.is_goal(node):
+                return node, False
+            h = self.evaluate(node)
+            if h[0] == INF or node.time + h[1] >= bound - TOLERANCE:
+                continue
+            if h[0] < best_h:
+                best_h, boost = h[0], 1000
+            push(node, h, set(h[2]), h[3])
+        return None, True
+
+
+    def eager(self, root: Node, deadline: float, bound: float = INF, weight: float | None = None):
+        """Eager best-first search (children ranked by their own h), preferred-operator queue.
+
+        weight None: greedy on h_FF; else f = time + weight * h_time, pruned at ``bound``.
+        Returns (goal node or None, exhausted flag).
+        """
+        counter = itertools.count()
+        queues: tuple[list, list] = ([], [])
+        h0 = self.evaluate(root)
+        if h0[0] == INF:
+            return None, True
+        if self.is_goal(root):
+            return root, False
+        closed = {root.key(): root.time}
+
+        def key(node, h):
+            if weight is None:
+                return (h[0], h[1], next(counter))
+            return (node.time + weight * h[1], h[0], next(counter))
+
+        heapq.heappush(queues[1], (key(root, h0), root, h0))
+        best_h, boost, turn = h0[0], 0, 0
+        while queues[0] or queues[1]:
+            if _time.monotonic() > deadline:
+                return None, False
+            turn += 1
+            use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
+            if not queues[use]:
+                use = 1 - use
+            boost = max(0, boost - 1)
+            _, node, h = heapq.heappop(queues[use])
+            self.expanded += 1
+            preferred = set(h[2])
+            for op in self.successors(node):
+                child = self.apply(node, op)
+                self.generated += 1
+                if child is None:
+                    continue
+                k = child.key()
+                if closed.get(k, INF) <= child.time + TOLERANCE:
+                    continue
+                closed[k] = child.time
+                if self.is_goal(child):
+                    return child, False
+                hc = self.evaluate(child)
+                if hc[0] == INF or child.time + hc[1] >= bound - TOLERANCE:
+                    continue
+                if hc[0] < best_h:
+                    best_h, boost = hc[0], 1000
+                entry = (key(child, hc), child, hc)
+                heapq.heappush(queues[1], entry)
+                if (op[0] == "end" and (h[3] or not preferred)) or (op[0] == "start" and op[1] in preferred):
+                    heapq.heappush(queues[0], entry)
+        return None, True
+
+
+def _eval_d(e, values, d):
+    from ..task import evaluate
+    return evaluate(e, values, d)
+
+
+def _snap(task: Task, i: int, kind: str):
+    return task.actions[i].end if kind == "end" else task.actions[i].start
+
+
+def _root(task: Task, state: State | None) -> tuple[Node, list[Happening]]:
+    if state is None:
+        return Node(task.init_atoms, task.init_values, (), 0.0, (), None, None), []
+    atoms = frozenset(task.atom_index[a] for a in state.atoms if a in task.atom_index)
+    values = tuple(state.fluents.get(f, math.nan) for f in task.fluents)
+    running, fixed, recent = [], [], []
+    for r in state.running:
+        a = task.action_index[(r.name, tuple(r.args))]
+        running.append((r.start + r.duration, a.index, r.duration, r.start))
+        fixed.append(Happening("end", a.index, r.start + r.duration, r.duration, fixed=True))
+        if state.time - r.start < EPSILON:
+            recent.append((r.start, a.index, "start"))
+    return Node(atoms, values, tuple(sorted(running)), state.time, tuple(recent), None, None), fixed
+
+
+def _extract(node: Node) -> list[Happening]:
+    out = []
+    while node.step is not None:
+        kind, i, t, d = node.step
+        out.append(Happening(kind, i, t, d))
+        node = node.parent
+    return out[::-1]
+
+
+def _to_plan(task: Task, seq: list[Happening]) -> Plan:
+    steps = []
+    for h in seq:
+        if h.kind in ("start", "inst") and not h.fixed:
+            a = task.actions[h.action]
+            steps.append(Step(round(h.time, 6), a.name, a.args, h.duration if a.durative else None))
+    return Plan(steps)
+
+
+def _finish(task, searcher, root, fixed, goal) -> tuple[Plan, float]:
+    """Compress the found sequence; keep the search's own timing if compression breaks it."""
+    seq = _extract(goal)
+    # the ends of actions already running belong in the sequence, at their place
+    run = [(e, a, d) for e, a, d, _ in root.running]
+    full = _merge_fixed(seq, fixed)
+    squeezed = compress(task, full, root.time)
+    if check(task, squeezed, root.atoms, root.values, run) is None:
+        full = squeezed
+    plan = _to_plan(task, full)
+    return plan, max([h.time + (h.duration if h.kind == "start" else 0) for h in full] + [root.time])
+
+
+def _merge_fixed(seq: list[Happening], fixed: list[Happening]) -> list[Happening]:
+    """Put the fixed ends (already in ``seq`` as plain ends) back as fixed happenings."""
+    fixed_actions = {h.action: h for h in fixed}
+    out = []
+    started = set()
+    for h in seq:
+        if h.kind == "start":
+            started.add(h.action)
+        if h.kind == "end" and h.action in fixed_actions and h.action not in started:
+            out.append(fixed_actions.pop(h.action))
+        else:
+            out.append(h)
+    return out
+
+
+def plan(task: Task, state: State | None = None, time_limit: float = 10.0, anytime: bool = False,
+         on_plan=None) -> Plan:
+    """A valid plan from ``state`` (default: the task's initial state).
+
+    ``anytime``: keep improving the makespan until ``time_limit`` and return the best;
+    otherwise return the first plan. ``on_plan(plan)`` is called for each improvement.
+    Steps are the actions to start (absolute times >= state.time); running actions
+    are not repeated. Raises Unsolvable (search space exhausted) or Timeout.
+    """
+    t0 = _time.monotonic()
+    deadline = t0 + time_limit
+    searcher = Searcher(task)
+    root, fixed = _root(task, state)
+    goal, exhausted = searcher.ehc(root, deadline), False
+    if goal is None:
+        goal, exhausted = searcher.eager(root, deadline)
+    if goal is None:
+        raise (Unsolvable if exhausted else Timeout)(
+            "search space exhausted" if exhausted else f"no plan within {time_limit:g} s")
+    best, makespan = _finish(task, searcher, root, fixed, goal)
+    best.stats = {"first_plan_s": round(_time.monotonic() - t0, 3), "makespan": makespan}
+    if on_plan:
+        on_plan(best)
+    if anytime:
+        for weight in (3.0, 2.0, 1.5, 1.2, 1.0):
+            if _time.monotonic() > deadline:
+                break
+            goal, exhausted = searcher.gbfs(root, deadline, bound=makespan, weight=weight)
+            if goal is not None:
+                p, m = _finish(task, searcher, root, fixed, goal)
+                if m < makespan - TOLERANCE:
+                    best, makespan = p, m
+                    best.stats = {"makespan": m, "weight": weight}
+                    if on_plan:
+                        on_plan(best)
+    best.stats.update(makespan=round(makespan, 6), expanded=searcher.expanded,
+                      evaluated=searcher.evaluated, generated=searcher.generated,
+                      seconds=round(_time.monotonic() - t0, 3), steps=len(best))
+    return best
