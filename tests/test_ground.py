@@ -1,0 +1,100 @@
+"""Grounding: static folding, types (either), forall/when, equality, reachability."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from planner.ground import GroundingError, ground
+from planner.pddl import load, parse_domain, parse_problem
+from planner.task import apply
+
+DOMAIN = """
+(define (domain g)
+ (:requirements :typing :durative-actions :numeric-fluents :equality :conditional-effects)
+ (:types place thing - object robot - thing)
+ (:predicates (at ?x - thing ?p - place) (road ?a ?b - place) (lit ?p - place) (seen ?p - place))
+ (:functions (dist ?a ?b - place) (energy ?r - robot))
+ (:durative-action go
+  :parameters (?r - robot ?a ?b - place)
+  :duration (= ?duration (dist ?a ?b))
+  :condition (and (at start (at ?r ?a)) (at start (road ?a ?b)) (over all (not (= ?a ?b)))
+                  (at start (>= (energy ?r) (dist ?a ?b))))
+  :effect (and (at start (not (at ?r ?a))) (at end (at ?r ?b))
+               (at end (decrease (energy ?r) (dist ?a ?b)))
+               (at end (forall (?p - place) (when (lit ?p) (seen ?p))))))
+ (:durative-action light
+  :parameters (?r - robot ?p - place)
+  :duration (= ?duration 1)
+  :condition (over all (at ?r ?p))
+  :effect (at end (lit ?p))))
+"""
+PROBLEM = """
+(define (problem g1) (:domain g)
+ (:objects r - robot a b c d - place box - thing)
+ (:init (at r a) (road a b) (road b c) (road a a) (road c d) (= (dist a b) 3) (= (dist b c) 4)
+        (= (dist a a) 0) (= (energy r) 10))
+ (:goal (seen c)))
+"""
+
+
+@pytest.fixture()
+def task():
+    d = parse_domain(DOMAIN, "g.pddl")
+    return ground(d, parse_problem(PROBLEM, "g1.pddl", d))
+
+
+def test_static_folding_and_equality(task):
+    names = sorted(a.label() for a in task.actions if a.name == "go")
+    # no road, undefined distance (c d) or a == b: those never exist; all three places can be lit
+    assert names == ["(go r a b)", "(go r b c)"]
+    go = task.action_index[("go", ("r", "a", "b"))]
+    assert go.duration == (("=", ("c", 3.0)),)
+    assert task.fluents == [("energy", "r")]
+    assert go.start.condition.num == ((">=", ("-", ("f", 0), ("c", 3.0))),)
+
+
+def test_forall_when_effects_are_expanded(task):
+    go = task.action_index[("go", ("r", "a", "b"))]
+    conds = go.end.effect.conditional
+    assert len(conds) == 4  # one (when (lit ?p) (seen ?p)) per place
+    lit_c = task.atom_index[("lit", "c")]
+    seen_c = task.atom_index[("seen", "c")]
+    atoms = frozenset({lit_c, task.atom_index[("at", "r", "b")]})
+    after, values = apply(go.end.effect, atoms, task.init_values, 3.0)
+    assert seen_c in after and values == (7.0,)
+
+
+def test_reachability_prunes_unreachable(task):
+    # the robot can never reach d (no distance), so lighting d is pruned
+    assert ("light", ("r", "d")) not in task.action_index
+    assert ("light", ("r", "c")) in task.action_index
+
+
+def test_either_types_and_numeric_domains(pddl_bench_root):
+    base = pddl_bench_root / "ipc-2002" / "zenotravel-time-automatic"
+    d, p = load(base / "domain.pddl", base / "instances" / "instance-2.pddl")
+    task = ground(d, p)
+    assert ("fuel", "plane1") in task.fluent_index and ("total-fuel-used",) in task.fluent_index
+    assert not any(f[0] == "distance" for f in task.fluents)  # static: folded into actions
+    refuel = next(a for a in task.actions if a.name == "refuel")
+    lo, hi = task.duration_bounds(refuel, task.init_values)
+    assert lo == hi and lo > 0
+    assert any(a.name == "board" for a in task.actions)  # (at ?x - (either person aircraft) ?c)
+
+
+def test_undefined_fluent_is_nan_and_fails_conditions():
+    d = parse_domain(DOMAIN, "g.pddl")
+    task = ground(d, parse_problem(PROBLEM.replace("(= (energy r) 10)", ""), "g1.pddl", d))
+    assert math.isnan(task.init_values[0])
+    go = task.action_index[("go", ("r", "a", "b"))]
+    assert not go.start.condition.test(task.init_atoms, task.init_values)
+
+
+def test_mixed_time_conditional_effect_is_refused():
+    text = DOMAIN.replace("(at end (forall (?p - place) (when (lit ?p) (seen ?p))))",
+                          "(when (at start (lit ?b)) (at end (seen ?b)))")
+    d = parse_domain(text, "g.pddl")
+    with pytest.raises(GroundingError, match="different times"):
+        ground(d, parse_problem(PROBLEM, "g1.pddl", d))

@@ -1,0 +1,169 @@
+"""Search: valid temporal plans, chosen durations, concurrency, invariants, mid-execution."""
+
+from __future__ import annotations
+
+import pytest
+
+from planner.ground import ground
+from planner.pddl import load, parse_domain, parse_problem
+from planner.plan import parse_ipc
+from planner.search import Unsolvable, plan
+from planner.search.schedule import Happening, check, happenings_of
+from planner.state import Running, State
+
+SQUIRREL = """
+(define (domain mini_squirrel)
+ (:requirements :typing :durative-actions :duration-inequalities :numeric-fluents :negative-preconditions)
+ (:types robot child waypoint toy)
+ (:constants c1 c2 - child)
+ (:predicates (robot_at ?r - robot ?w - waypoint) (toy_at ?t - toy ?w - waypoint)
+              (holding ?r - robot ?t - toy) (free ?r - robot) (stored ?t - toy) (box_at ?w - waypoint)
+              (not_busy))
+ (:functions (pleasure ?c - child))
+ (:durative-action move
+  :parameters (?r - robot ?from ?to - waypoint)
+  :duration (= ?duration 10)
+  :condition (and (at start (robot_at ?r ?from)) (at start (not_busy))
+                  (at start (>= (pleasure c1) 0)) (at start (>= (pleasure c2) 0)))
+  :effect (and (at start (not (robot_at ?r ?from))) (at end (robot_at ?r ?to))
+               (at start (not (not_busy))) (at end (not_busy))
+               (at end (decrease (pleasure c1) 0.1)) (at end (decrease (pleasure c2) 0.1))))
+ (:durative-action pickup
+  :parameters (?r - robot ?t - toy ?w - waypoint)
+  :duration (= ?duration 5)
+  :condition (and (over all (robot_at ?r ?w)) (at start (toy_at ?t ?w)) (at start (free ?r))
+                  (at start (not_busy)) (at start (>= (pleasure c1) 0)) (at start (>= (pleasure c2) 0)))
+  :effect (and (at start (not (toy_at ?t ?w))) (at start (not (free ?r))) (at end (holding ?r ?t))
+               (at start (not (not_busy))) (at end (not_busy))
+               (at end (decrease (pleasure c1) 0.1)) (at end (decrease (pleasure c2) 0.1))))
+ (:durative-action tidy
+  :parameters (?r - robot ?t - toy ?w - waypoint)
+  :duration (= ?duration 5)
+  :condition (and (over all (robot_at ?r ?w)) (at start (box_at ?w)) (at start (holding ?r ?t))
+                  (at start (not_busy)) (at start (>= (pleasure c1) 0)) (at start (>= (pleasure c2) 0)))
+  :effect (and (at start (not (holding ?r ?t))) (at end (free ?r)) (at end (stored ?t))
+               (at start (not (not_busy))) (at end (not_busy))
+               (at end (decrease (pleasure c1) 0.1)) (at end (decrease (pleasure c2) 0.1))))
+ (:durative-action comfort
+  :parameters (?c - child)
+  :duration (<= ?duration 30)
+  :condition (and (at start (not_busy)) (at start (< (pleasure ?c) 0.5)) (over all (< (pleasure ?c) 1)))
+  :effect (and (at start (not (not_busy))) (at end (not_busy))
+               (at end (increase (pleasure ?c) (* ?duration 0.01))))))
+"""
+PROBLEM = """
+(define (problem mini1) (:domain mini_squirrel)
+ (:objects kenny - robot home w1 boxw - waypoint t1 - toy)
+ (:init (robot_at kenny home) (free kenny) (not_busy) (box_at boxw) (toy_at t1 w1)
+        (= (pleasure c1) 0.25) (= (pleasure c2) -0.2))
+ (:goal (stored t1)))
+"""
+
+
+def _task(domain=SQUIRREL, problem=PROBLEM):
+    d = parse_domain(domain, "d.pddl")
+    return ground(d, parse_problem(problem, "p.pddl", d))
+
+
+def _valid(task, p, state=None):
+    """Check the printed plan (not the search's memory) on the ground task."""
+    q = parse_ipc(p.to_ipc())
+    if state is None:
+        return check(task, happenings_of(task, q))
+    run = [(r.end, task.action_index[(r.name, r.args)].index, r.duration) for r in state.running]
+    atoms = frozenset(task.atom_index[a] for a in state.atoms if a in task.atom_index)
+    values = tuple(state.fluents[f] for f in task.fluents)
+    return check(task, happenings_of(task, q, run), atoms, values, run)
+
+
+def test_squirrel_chooses_comfort_duration_that_just_suffices():
+    task = _task()
+    p = plan(task, time_limit=10)
+    assert _valid(task, p) is None
+    comforts = [s for s in p.steps if s.name == "comfort"]
+    assert comforts and comforts[0].args == ("c2",)
+    # c2 starts at -0.2: 20 time units (0.01 each) make it exactly 0 (>= 0 holds)
+    assert comforts[0].duration == pytest.approx(20.0)
+    assert all(0 < s.duration <= 30 for s in comforts)
+    moves = [s for s in p.steps if s.name != "comfort"]
+    assert moves[0].time >= comforts[0].time + 20 + 0.001 - 1e-9  # not_busy: epsilon after the end
+
+
+def test_mid_execution_state_with_running_action():
+    task = _task()
+    # 12 s into a comfort of c2 lasting 20 s; the robot already stands at w1
+    state = State(12.0, frozenset({("robot_at", "kenny", "w1"), ("free", "kenny"), ("box_at", "boxw"),
+                                   ("toy_at", "t1", "w1")}),
+                  {("pleasure", "c1"): 0.25, ("pleasure", "c2"): -0.2},
+                  (Running("comfort", ("c2",), 0.0, 20.0),))
+    p = plan(task, state=state, time_limit=5)
+    assert _valid(task, p, state) is None
+    assert all(s.time >= 20.0 + 0.001 - 1e-9 for s in p.steps)  # not_busy comes back at 20
+    assert p.steps[0].name == "pickup"  # no move: it plans from where the robot is
+
+
+def test_state_execution_helpers_follow_the_semantics():
+    task = _task()
+    s = State.initial(task)
+    s = s.start(task, "comfort", ("c2",), 20.0)
+    assert ("not_busy",) not in s.atoms and s.running[0].end == 20.0
+    s = s.advance(task, 25.0)
+    assert s.time == 25.0 and not s.running and s.fluents[("pleasure", "c2")] == pytest.approx(0.0)
+    assert ("not_busy",) in s.atoms
+
+
+def test_unreachable_goal_is_unsolvable():
+    with pytest.raises(Unsolvable):
+        plan(_task(problem=PROBLEM.replace("(toy_at t1 w1)", "")), time_limit=5)
+
+
+def test_invariant_forbids_overlap():
+    # pickup needs (robot_at ?r ?w) over all: a move must not start while it runs
+    task = _task()
+    p = plan(task, time_limit=10)
+    steps = sorted(p.steps, key=lambda s: s.time)
+    for a, b in zip(steps, steps[1:]):
+        if a.name == "pickup":
+            assert b.time >= a.time + a.duration
+
+
+def test_check_rejects_broken_plans():
+    task = _task()
+    p = plan(task, time_limit=10)
+    seq = happenings_of(task, parse_ipc(p.to_ipc()))
+    assert check(task, seq) is None
+    first_move = next(h for h in seq if task.actions[h.action].name == "move" and h.kind == "start")
+    early = [Happening(h.kind, h.action, h.time - 0.0005 if h.action == first_move.action else h.time,
+                       h.duration) for h in seq]
+    assert check(task, early) is not None  # closer than epsilon to comfort's end, or before it
+    assert check(task, seq[:-2]) is not None  # goal not reached / still running
+
+
+def test_concurrency_on_satellite(pddl_bench_root):
+    base = pddl_bench_root / "ipc-2002" / "satellite-time-simple-automatic"
+    task = ground(*load(base / "domain.pddl", base / "instances" / "instance-3.pddl"))
+    p = plan(task, time_limit=20)
+    assert _valid(task, p) is None
+    overlapping = [(a, b) for a in p.steps for b in p.steps
+                   if a is not b and a.time <= b.time < a.time + a.duration]
+    assert overlapping
+    assert p.makespan < sum(s.duration for s in p.steps)
+
+
+@pytest.mark.parametrize("folder", ["driverlog-time-automatic", "satellite-time-automatic",
+                                    "zenotravel-time-automatic", "zenotravel-time-simple-automatic"])
+def test_ipc_small_instances_give_valid_plans(pddl_bench_root, folder):
+    base = pddl_bench_root / "ipc-2002" / folder
+    for i in (1, 2):
+        task = ground(*load(base / "domain.pddl", base / "instances" / f"instance-{i}.pddl"))
+        p = plan(task, time_limit=20)
+        assert _valid(task, p) is None, (folder, i)
+        assert p.makespan > 0
+
+
+def test_anytime_never_worse_than_first():
+    task = _task()
+    first = plan(task, time_limit=5)
+    best = plan(task, time_limit=2, anytime=True)
+    assert _valid(task, best) is None
+    assert best.makespan <= first.makespan + 1e-9
