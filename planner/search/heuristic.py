@@ -114,6 +114,15 @@ class RelaxedPlanHeuristic:
                 self.cond_by_fluent.setdefault(f, []).append(na + i)
         self.cond_uses_d = [uses_duration(c[1]) for c in self.conds]
         self.no_pre = [i for i, p in enumerate(self.pre) if not p]
+        # effects whose change does not depend on fluents: their intervals, computed once
+        self.fixed_eff: list[tuple | None] = []
+        for i, effs in enumerate(self.num_eff):
+            b = self.dur_const[i]
+            if b is None or b[0] > b[1] or any(fluents_of(e, set()) for _, _, e in effs):
+                self.fixed_eff.append(None)
+                continue
+            dlo, dhi = max(b[0], 0.001), b[1]
+            self.fixed_eff.append(tuple((op, f, *interval(e, (), (), dlo, dhi)) for op, f, e in effs))
 
     def _duration(self, i, values):
         b = self.dur_const[i]
@@ -170,8 +179,8 @@ class RelaxedPlanHeuristic:
         def widen(i, t, rep):
             dlo, dhi = dur[i]
             touched = set()
-            for op, f, e in self.num_eff[i]:
-                a, b = interval(e, lo, hi, dlo, dhi)
+            effs = self.fixed_eff[i] or [(op, f, *interval(e, lo, hi, dlo, dhi)) for op, f, e in self.num_eff[i]]
+            for op, f, a, b in effs:
                 if a != a or b != b:
                     continue
                 if op == "increase":
@@ -203,12 +212,18 @@ class RelaxedPlanHeuristic:
         for i in self.no_pre:
             fire(i, 0.0)
         goal = self.goal
+        goal_set = set(goal)
         rounds = 1
         while True:
+            left = {g for g in goal_set if ftime[g] > 0.0}
             while heap:
                 t, p = heapq.heappop(heap)
                 if t > ftime[p]:
                     continue
+                if p in left:
+                    left.discard(p)
+                    if not left:  # popped in time order: every goal time is now final
+                        break
                 for i in self.users[p]:
                     need[i] -= 1
                     if need[i] == 0:

@@ -20,7 +20,7 @@ import time as _time
 
 from ..plan import Plan, Step
 from ..state import State
-from ..task import EPSILON, TOLERANCE, Task, apply, uses_duration
+from ..task import EPSILON, TOLERANCE, Task, apply, evaluate, fluents_of, uses_duration
 from .heuristic import INF, RelaxedPlanHeuristic, linear_in
 from .schedule import Happening, check, compress
 
@@ -72,6 +72,24 @@ class Searcher:
                     if uses_duration(e) and op in ("increase", "decrease", "assign")]
             if effs:
                 self.dur_effects[a.index] = effs
+        # thresholds of conditions on one fluent (f op target): the values worth reaching exactly
+        self.targets: dict[int, set[float]] = {}
+        self.other_conds: dict[int, list] = {}
+        probe = [0.0] * len(task.fluents)
+        for cond in self.h.conds:
+            fl = fluents_of(cond[1], set())
+            if len(fl) == 1 and not uses_duration(cond[1]):
+                f = next(iter(fl))
+                v = []
+                for x in (0.0, 1.0, 2.0):
+                    probe[f] = x
+                    v.append(evaluate(cond[1], probe))
+                probe[f] = 0.0
+                if v[1] != v[0] and abs((v[2] - v[1]) - (v[1] - v[0])) < 1e-9:
+                    self.targets.setdefault(f, set()).add(-v[0] / (v[1] - v[0]))
+                    continue
+            for f in fl:
+                self.other_conds.setdefault(f, []).append(cond)
         self.expanded = self.generated = self.evaluated = 0
 
     # ------------------------------------------------------------ successors
@@ -102,16 +120,16 @@ class Searcher:
         if hi < INF:
             out.add(math.floor(hi * 1000 + 1e-6) / 1000)
         for op, f, e in self.dur_effects.get(a.index, ()):
-            for c in self.h.cond_by_fluent.get(f, ()):
-                cond = self.h.conds[c - self.h.n_atoms]
+            e0 = evaluate(e, values, 0.0)
+            slope = evaluate(e, values, 1.0) - e0
+            if slope == 0 or slope != slope:
+                continue
+            targets = set(self.targets.get(f, ()))
+            for cond in self.other_conds.get(f, ()):
                 alpha, beta = linear_in(cond[1], f, values)
-                if beta == 0 or beta != beta:
-                    continue
-                target = -alpha / beta
-                e0, e1 = _eval_d(e, values, 0.0), _eval_d(e, values, 1.0)
-                slope = e1 - e0
-                if slope == 0 or slope != slope:
-                    continue
+                if beta != 0 and beta == beta:
+                    targets.add(-alpha / beta)
+            for target in targets:
                 if op == "increase":
                     d = (target - values[f] - e0) / slope
                 elif op == "decrease":
@@ -358,11 +376,6 @@ class Searcher:
                 if (op[0] == "end" and (h[3] or not preferred)) or (op[0] == "start" and op[1] in preferred):
                     heapq.heappush(queues[0], entry)
         return None, True
-
-
-def _eval_d(e, values, d):
-    from ..task import evaluate
-    return evaluate(e, values, d)
 
 
 def _snap(task: Task, i: int, kind: str):
