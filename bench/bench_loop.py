@@ -112,7 +112,7 @@ def bench_latency(n: int, time_limit: float) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replans", type=int, default=40)
-    parser.add_argument("--time-limit", type=float, default=2.0)
+    parser.add_argument("--time-limit", type=float, default=30.0)
     parser.add_argument("--skip-audio", action="store_true")
     parser.add_argument("--wall", action="store_true",
                         help="judge latency by wall clock (on an unshared core) instead of CPU time")

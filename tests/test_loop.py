@@ -308,3 +308,57 @@ def test_wall_clock_paces_the_loop():
     summary = loop.run()
     elapsed = time.monotonic() - start
     assert summary["completed"] and 0.1 <= elapsed < 2.0
+
+
+# -- the paper's domain with the real planner (scripted observations, no audio) ----------
+
+@pytest.fixture(scope="module")
+def paper_model():
+    from planner.loop.pddl_model import PddlModel
+    from ser.hookup import SAFE_ACTIONS, default_files
+
+    return PddlModel.from_files(*default_files(), safe_actions=SAFE_ACTIONS, time_limit=30.0)
+
+
+def test_paper_problem_bored_child_gets_improve_boredom_before_the_task_goes_on(paper_model):
+    sensor = ScriptedSensor("c1", [obs(20.0, "c1", -0.8, 0.3), obs(25.0, "c1", -0.8, 0.25),
+                                   obs(32.0, "c1", -0.8, 0.22)], end=40.0)
+    loop, log, summary = run(paper_model, [sensor])
+    assert summary["completed"] and not types(log, "plan_unverified")
+    bored = next(e["t"] for e in types(log, "observation") if e["belief"] < 0)
+    replan = next(e for e in types(log, "replan") if e["t"] == bored)
+    assert replan["reason"] == "conditions" and "arousal c1" in replan["condition"]
+    later = [e["action"] for e in types(log, "dispatch") if e["t"] > bored]
+    assert later[0].startswith("(improve-") and later[0].endswith(" c1)")
+    # every task action started while all children's believed PAD were non-negative
+    from planner.loop.timeline import series
+
+    pad = series(log.events)
+    tasks = [e for e in types(log, "dispatch") if e["action"].split()[0] in
+             ("(move", "(classify", "(pickup", "(tidy", "(kid_give")]
+    assert len(tasks) >= 10
+    for e in tasks:
+        for child, fluents in pad.items():
+            for name, points in fluents.items():
+                value = [v for t, v in points if t <= e["t"]][-1]
+                assert value >= -1e-9, (e["action"], child, name, value)
+
+
+def test_paper_problem_failed_pickup_is_replanned_to_completion(paper_model):
+    loop, log, summary = run(paper_model, failures=["classify@30"])
+    failed = types(log, "action_failed")
+    assert failed and failed[0]["action"] == "(classify kenny toy1 toy1_wp)"
+    assert summary["completed"] and summary["replans"]["action_failed"] == 1
+    ends = [e["action"] for e in types(log, "action_end")]
+    assert "(classify kenny toy1 toy1_wp)" in ends  # redone after the failure
+
+
+def test_paper_model_explains_failed_conditions_and_offers_safe_actions(paper_model):
+    state = paper_model.initial_state()
+    state.fluents[("arousal", "c1")] = -0.2
+    move = Step(0.0, "move", ("kenny", "kenny_wp", "toy1_wp"), 10.0)
+    assert paper_model.check(state, move, START) == "(>= (arousal c1) 0) [arousal c1 = -0.2]"
+    safe = paper_model.safe_steps(state, 5.0)
+    assert safe[0].label == "(improve-boredom c1)" and safe[0].start == 5.0
+    state.atoms.discard(("not_busy",))
+    assert paper_model.safe_steps(state, 5.0) == []

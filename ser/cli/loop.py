@@ -44,8 +44,9 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="the paper's problem with the bundled recordings of c1, c2, c3")
     parser.add_argument("--threshold", type=float, default=0.3,
                         help="|observed - predicted| arousal that triggers a replan (0.3)")
-    parser.add_argument("--time-limit", type=float, default=2.0, metavar="S",
-                        help="planner time limit per replan (2 s)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="planner time limit per replan (default 30 s at --speed 0, where "
+                             "a run must not depend on the machine's speed, else 5 s)")
     parser.add_argument("--max-time", type=float, default=3600.0, metavar="S",
                         help="stop the loop at S seconds of its clock (3600)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -54,6 +55,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.speed is None:
         args.speed = 0.0 if args.demo else 1.0
+    if args.time_limit is None:
+        args.time_limit = 30.0 if args.speed == 0 else 5.0
     if args.speed < 0:
         parser.error("--speed must be 0 or more")
     if not args.demo and not args.mic:
