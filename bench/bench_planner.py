@@ -179,51 +179,58 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
             p = plan(ground(domain, problem), time_limit=limit)
         except Unsolvable:
             s = time.perf_counter() - t0
-            rows.append(Row("generated", name, "unsolvable", s, None, f"<= {limit:g} s",
+            _add(rows, Row("generated", name, "unsolvable", s, None, f"<= {limit:g} s",
                             unsolvable and s <= limit))
             continue
         except NoPlanError as exc:
-            rows.append(Row("generated", name, type(exc).__name__.lower(), time.perf_counter() - t0,
+            _add(rows, Row("generated", name, type(exc).__name__.lower(), time.perf_counter() - t0,
                             None, f"<= {limit:g} s", False))
             continue
         s = time.perf_counter() - t0
         ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
-        rows.append(Row("generated", name, "valid" if ok else "INVALID", s, p.makespan,
+        _add(rows, Row("generated", name, "valid" if ok else "INVALID", s, p.makespan,
                         f"<= {limit:g} s", ok and s <= limit and not unsolvable, note))
     return rows
 
 
-def bench_ipc(checker: Checker, rng, instances, limit: float) -> list[Row]:
+def _solve_ipc(dp: Path, pp: Path, limit: float):
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run([sys.executable, "-m", "planner.cli", str(dp), str(pp), "--first",
+                            "--json", "--time-limit", str(limit)], capture_output=True,
+                           text=True, timeout=limit + 60, cwd=REPO)
+    except subprocess.TimeoutExpired:
+        return None, time.perf_counter() - t0
+    return r, time.perf_counter() - t0
+
+
+def bench_ipc(checker: Checker, rng, instances, limit: float, jobs: int = 1) -> list[Row]:
+    """Each instance planned by ``pddl-plan --first`` in a subprocess (``jobs`` at once)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    todo = [(dom, i, PDDL_ROOT / dom / "domain.pddl", PDDL_ROOT / dom / "instances" / f"instance-{i}.pddl")
+            for dom in IPC_DOMAINS for i in instances]
+    todo = [t for t in todo if t[3].exists()]
     rows = []
-    for dom in IPC_DOMAINS:
-        folder = PDDL_ROOT / dom
-        dp = folder / "domain.pddl"
-        for i in instances:
-            pp = folder / "instances" / f"instance-{i}.pddl"
-            if not pp.exists():
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futures = [pool.submit(_solve_ipc, dp, pp, limit) for _, _, dp, pp in todo]
+        for (dom, i, dp, pp), fut in zip(todo, futures):
+            r, s = fut.result()
+            if r is None:
+                _add(rows, Row(dom, f"instance-{i}", "killed", s, None, "valid", True))
                 continue
-            t0 = time.perf_counter()
-            try:
-                r = subprocess.run([sys.executable, "-m", "planner.cli", str(dp), str(pp), "--first",
-                                    "--json", "--time-limit", str(limit)], capture_output=True,
-                                   text=True, timeout=limit + 60, cwd=REPO)
-            except subprocess.TimeoutExpired:
-                rows.append(Row(dom, f"instance-{i}", "killed", time.perf_counter() - t0, None,
-                                "valid", True))
-                continue
-            s = time.perf_counter() - t0
             if r.returncode != 0 or not r.stdout.strip():
                 status = {1: "unsolvable", 3: "timeout", 2: "input error"}.get(r.returncode, f"rc {r.returncode}")
                 tail = r.stderr.strip().splitlines()[-1:] if r.stderr.strip() else []
-                rows.append(Row(dom, f"instance-{i}", status, s, None, "valid",
-                                r.returncode in (1, 3), " ".join(tail)[:80]))
+                _add(rows, Row(dom, f"instance-{i}", status, s, None, "valid",
+                               r.returncode in (1, 3), " ".join(tail)[:80]))
                 continue
             data = json.loads(r.stdout)
             p = Plan([Step(st["time"], st["action"], tuple(st["args"]), st["duration"]) for st in data["steps"]])
             domain, problem = _load(dp, pp)
             ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
-            rows.append(Row(dom, f"instance-{i}", "valid" if ok else "INVALID", s, p.makespan,
-                            "valid", ok, note))
+            _add(rows, Row(dom, f"instance-{i}", "valid" if ok else "INVALID", s, p.makespan,
+                           "valid", ok, note))
     return rows
 
 
@@ -253,13 +260,13 @@ def bench_replan(checker: Checker, rng, paper_plan: Plan | None) -> list[Row]:
         try:
             rest = plan(task, state=state, time_limit=1.0)
         except NoPlanError as exc:
-            rows.append(Row("replan", f"at {cut:.0f} s", type(exc).__name__, time.perf_counter() - t0,
+            _add(rows, Row("replan", f"at {cut:.0f} s", type(exc).__name__, time.perf_counter() - t0,
                             None, "<= 0.1 s", False))
             continue
         s = time.perf_counter() - t0
         whole = Plan(started + list(rest.steps))
         ok, note = checker.check(dp, pp, domain, problem, whole.to_ipc(), rng)
-        rows.append(Row("replan", f"at {cut:.0f} s ({running} running)", "valid" if ok else "INVALID",
+        _add(rows, Row("replan", f"at {cut:.0f} s ({running} running)", "valid" if ok else "INVALID",
                         s, whole.makespan, "<= 0.1 s", ok and s <= 0.1, note))
         # the loop's case: c1's arousal observed low; the new plan must repair c1 first
         low = state.set_fluent(("arousal", "c1"), -0.3)
@@ -267,7 +274,7 @@ def bench_replan(checker: Checker, rng, paper_plan: Plan | None) -> list[Row]:
         try:
             after = plan(task, state=low, time_limit=1.0)
         except NoPlanError as exc:
-            rows.append(Row("replan", f"at {cut:.0f} s, c1 arousal -0.3", type(exc).__name__,
+            _add(rows, Row("replan", f"at {cut:.0f} s, c1 arousal -0.3", type(exc).__name__,
                             time.perf_counter() - t0, None, "<= 0.1 s", False))
             continue
         s = time.perf_counter() - t0
@@ -275,7 +282,7 @@ def bench_replan(checker: Checker, rng, paper_plan: Plan | None) -> list[Row]:
         whole = Plan(started + list(after.steps))
         check = validate(domain, problem, whole.to_ipc(), observations=[(cut, ("arousal", "c1"), -0.3)])
         social = [st.name for st in sorted(after.steps, key=lambda x: x.time) if st.args == ("c1",)]
-        rows.append(Row("replan", f"at {cut:.0f} s, c1 arousal -0.3", "valid" if check.valid else "INVALID",
+        _add(rows, Row("replan", f"at {cut:.0f} s, c1 arousal -0.3", "valid" if check.valid else "INVALID",
                         s, whole.makespan, "<= 0.1 s", check.valid and s <= 0.1,
                         (",".join(social[:3]) or "no c1 action") if check.valid else check.failure))
     return rows
@@ -295,12 +302,25 @@ def count_lines(paths: list[Path]) -> int:
 # ------------------------------------------------------------------ report
 
 
+HEADER = f"{'section':34} {'problem':34} {'status':12} {'seconds':>8} {'makespan':>10} {'goal':>9}  ok"
+
+
+def row_text(r: Row) -> str:
+    ms = "-" if r.makespan is None else f"{r.makespan:.3f}"
+    return (f"{r.section:34} {r.name:34} {r.status:12} {r.seconds:8.3f} {ms:>10} {r.goal:>9}  "
+            f"{'yes' if r.ok else 'NO'}{'  ' + r.note if r.note else ''}")
+
+
+def _add(rows: list[Row], row: Row) -> None:
+    """Keep ``row`` and show it at once on stderr (long runs report as they go)."""
+    rows.append(row)
+    print(row_text(row), file=sys.stderr, flush=True)
+
+
 def print_table(rows: list[Row]) -> None:
-    print(f"{'section':34} {'problem':34} {'status':12} {'seconds':>8} {'makespan':>10} {'goal':>9}  ok")
+    print(HEADER)
     for r in rows:
-        ms = "-" if r.makespan is None else f"{r.makespan:.3f}"
-        print(f"{r.section:34} {r.name:34} {r.status:12} {r.seconds:8.3f} {ms:>10} {r.goal:>9}  "
-              f"{'yes' if r.ok else 'NO'}{'  ' + r.note if r.note else ''}")
+        print(row_text(r))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -310,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--instances", type=str, help="IPC instances, e.g. 1-20 or 1,2,5")
     ap.add_argument("--no-ipc", action="store_true")
     ap.add_argument("--only-ipc", action="store_true", help="just the IPC coverage part")
+    ap.add_argument("--jobs", type=int, default=1, help="IPC instances planned at once")
     ap.add_argument("--mutants", type=int, default=4, help="mutated plans per plan compared with VAL")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
@@ -342,7 +363,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 instances = [int(x) for x in spec.split(",")]
             limit = args.ipc_limit or (20.0 if args.quick else 60.0)
-            rows += bench_ipc(checker, rng, instances, limit)
+            rows += bench_ipc(checker, rng, instances, limit, args.jobs)
     print_table(rows)
     print()
     ipc = [r for r in rows if r.section in IPC_DOMAINS]
