@@ -1,0 +1,201 @@
+"""The whole chain as one object: audio -> GMM VAD -> segmenter -> features -> LSTM.
+
+:class:`StreamRecognizer` is the primary form: it takes 16 kHz chunks (a
+microphone, or a file replayed as one) and returns each utterance's result as
+soon as the segmenter closes it.  :meth:`Recognizer.recognize_file` feeds a
+file through the same object block by block, so file and stream results are
+the same by construction and memory stays flat in the file's length: only the
+audio of the utterance still open is kept.
+
+Per-stream normalisation: each stream owns running feature statistics primed
+by the model's global ones (``ArousalModel.normalizer``), the deployment form
+of per-speaker normalisation (one child, one lapel microphone).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ser import audio, features
+from ser.runtime import ArousalModel
+from ser.segment import FRAME_SECONDS, StreamSegmenter, Utterance
+from ser.vad import GMMVad
+
+FRAME_SAMPLES = int(round(FRAME_SECONDS * audio.SR))
+
+
+@dataclass(frozen=True)
+class UtteranceResult:
+    """One classified utterance; times in seconds on the stream's clock."""
+
+    start: float
+    end: float
+    arousal: str  # "high" | "low"
+    p_high: float
+
+    def to_dict(self) -> dict:
+        return {"start": round(self.start, 3), "end": round(self.end, 3),
+                "arousal": self.arousal, "p_high": round(self.p_high, 4)}
+
+
+@dataclass
+class FileResult:
+    """All utterances of one file, with the summary of the paper's arousal table."""
+
+    file: str
+    duration: float
+    utterances: list[UtteranceResult] = field(default_factory=list)
+
+    def summary(self) -> dict:
+        n = len(self.utterances)
+        high = sum(u.arousal == "high" for u in self.utterances)
+        return {
+            "utterances": n,
+            "high_pct": round(100.0 * high / n, 1) if n else 0.0,
+            "low_pct": round(100.0 * (n - high) / n, 1) if n else 0.0,
+        }
+
+    def to_dict(self) -> dict:
+        return {
+            "file": self.file,
+            "duration": round(self.duration, 3),
+            "utterances": [u.to_dict() for u in self.utterances],
+            "summary": self.summary(),
+        }
+
+
+class Recognizer:
+    """A loaded model and VAD; cheap to make streams from (one per microphone)."""
+
+    def __init__(self, model_path: str | Path | None = None, *, vad: GMMVad | None = None,
+                 threshold: float = 0.5, min_silence: float = 0.5, min_utterance: float = 1.0,
+                 max_utterance: float = 30.0):
+        self.model = ArousalModel.load(model_path)
+        self.vad = vad or GMMVad.default()
+        self.threshold = float(threshold)
+        self.min_silence = float(min_silence)
+        self.min_utterance = float(min_utterance)
+        self.max_utterance = float(max_utterance)
+
+    @classmethod
+    def from_pretrained(cls, **kwargs) -> Recognizer:
+        """The shipped default model (trained by ``recipes/aggregate``)."""
+        return cls(None, **kwargs)
+
+    def stream(self) -> StreamRecognizer:
+        """A fresh stream with its own VAD state, segmenter and normalisation statistics."""
+        return StreamRecognizer(self)
+
+    def recognize_file(self, path: str | Path, segment: str = "vad") -> FileResult:
+        """Utterance results of one file; ``segment="none"`` classifies it whole."""
+        path = str(path)
+        if segment == "none":
+            y = audio.load(path)
+            result = FileResult(path, len(y) / audio.SR)
+            if len(y):
+                result.utterances.append(self.stream().classify(y, 0.0))
+            return result
+        if segment != "vad":
+            raise ValueError(f"segment must be 'vad' or 'none', not {segment!r}")
+        stream = self.stream()
+        result = FileResult(path, 0.0)
+        for block in audio.iter_blocks(path, block_seconds=10.0):
+            result.utterances += stream.push(block)
+        result.utterances += stream.flush()
+        result.duration = stream.samples_seen / audio.SR
+        return result
+
+    def recognize_array(self, y: np.ndarray, sr: int = audio.SR) -> FileResult:
+        """The same as :meth:`recognize_file` for samples already in memory."""
+        stream = self.stream()
+        result = FileResult("<array>", 0.0)
+        for chunk in audio.ArraySource(y, sr, chunk_seconds=10.0):
+            result.utterances += stream.push(chunk)
+        result.utterances += stream.flush()
+        result.duration = stream.samples_seen / audio.SR
+        return result
+
+
+class StreamRecognizer:
+    """Chunks in, closed utterances' results out; keeps only the open utterance's audio."""
+
+    def __init__(self, recognizer: Recognizer):
+        self.recognizer = recognizer
+        self.model = recognizer.model
+        self.vad = recognizer.vad.stream()
+        self.segmenter = StreamSegmenter(FRAME_SECONDS, recognizer.min_silence,
+                                         recognizer.min_utterance)
+        self.normalizer = self.model.normalizer()
+        self._buffer = np.zeros(0, np.float32)
+        self._buffer_start = 0  # stream sample index of _buffer[0]
+        self.samples_seen = 0
+        self.utterances = 0
+
+    def push(self, chunk: np.ndarray) -> list[UtteranceResult]:
+        """Add 16 kHz mono samples; returns the utterances that closed."""
+        chunk = np.asarray(chunk, dtype=np.float32).reshape(-1)
+        self.samples_seen += len(chunk)
+        self._buffer = np.concatenate([self._buffer, chunk]) if len(self._buffer) else chunk.copy()
+        closed = self.segmenter.push(self.vad.push(chunk))
+        return self._finish(closed)
+
+    def flush(self) -> list[UtteranceResult]:
+        """End of stream: decide the last frames and close any open utterance."""
+        closed = self.segmenter.push(self.vad.flush()) + self.segmenter.flush()
+        return self._finish(closed, final=True)
+
+    def classify(self, y: np.ndarray, start: float) -> UtteranceResult:
+        """Classify one utterance's samples with this stream's running statistics."""
+        x = features.extract(y)
+        self.normalizer.running.update(x)
+        p_high = float(self.model.p_high([x], self.normalizer.stats())[0])
+        self.utterances += 1
+        label = "high" if p_high >= self.recognizer.threshold else "low"
+        return UtteranceResult(start, start + len(y) / audio.SR, label, p_high)
+
+    # -- internals -----------------------------------------------------------
+
+    def _finish(self, closed: list[Utterance], final: bool = False) -> list[UtteranceResult]:
+        results = [r for u in closed for r in self._classify_utterance(u)]
+        self._trim(final)
+        return results
+
+    def _classify_utterance(self, u: Utterance) -> list[UtteranceResult]:
+        """Long utterances are classified in windows of at most ``max_utterance`` s."""
+        a = int(round(u.start * audio.SR))
+        b = int(round(u.end * audio.SR))
+        y = self._buffer[max(0, a - self._buffer_start): max(0, b - self._buffer_start)]
+        window = int(self.recognizer.max_utterance * audio.SR)
+        out = []
+        for i in range(0, len(y), window):
+            piece = y[i:i + window]
+            if len(piece) < window and i > 0 and len(piece) < self.recognizer.min_utterance * audio.SR:
+                break  # a short tail of a long utterance carries little evidence
+            out.append(self.classify(piece, (a + i) / audio.SR))
+        return out
+
+    def _trim(self, final: bool) -> None:
+        """Drop audio that no open or future utterance can still need."""
+        if final:
+            keep_from = self.samples_seen
+        else:
+            open_frame = self.segmenter.open_start_frame
+            decided = self.segmenter.frames_seen
+            first_needed = open_frame if open_frame is not None else decided
+            keep_from = first_needed * FRAME_SAMPLES
+        drop = keep_from - self._buffer_start
+        if drop > 0:
+            self._buffer = self._buffer[drop:]
+            self._buffer_start += drop
+
+    @property
+    def state(self) -> dict:
+        """A small view of the stream for logs and tests."""
+        return {"samples_seen": self.samples_seen, "utterances": self.utterances,
+                "buffered_seconds": len(self._buffer) / audio.SR}
+
+
+__all__ = ["FileResult", "Recognizer", "StreamRecognizer", "UtteranceResult"]
