@@ -254,3 +254,20 @@ def test_observations_change_fluents_mid_plan(paper):
     # an observation that agrees with the model changes nothing
     ok = validate(*paper, PAPER_PLAN, observations=[(600.0, ("arousal", "c2"), 0.9)])
     assert ok.valid and ok.values[("arousal", "c2")] == 0.9
+
+
+@pytest.mark.parametrize("name", ["driverlog-time-simple-automatic", "driverlog-time-automatic",
+                                  "satellite-time-simple-automatic", "satellite-time-automatic",
+                                  "zenotravel-time-simple-automatic", "zenotravel-time-automatic"])
+def test_planner_plans_for_ipc_instances_validate(pddl_bench_root, name):
+    from planner.ground import ground
+    from planner.search import plan
+
+    domain, problem = _ipc(pddl_bench_root, name, 1)
+    found = plan(ground(domain, problem), time_limit=20)
+    result = validate(domain, problem, found)
+    assert result.valid, f"{result.failure}\n{found.to_ipc()}"
+    assert result.makespan == pytest.approx(found.makespan, abs=1e-6)
+    # and the same plan one step short is rejected
+    shorter = type(found)(sorted(found.steps, key=lambda s: s.time)[:-1])
+    assert not validate(domain, problem, shorter).valid
