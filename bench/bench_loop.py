@@ -78,7 +78,10 @@ def bench_audio(time_limit: float) -> dict:
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     planner = sum(result.loop.compute)
-    return {"audio_s": seconds, "cpu_s": cpu, "wall_s": wall, "planner_s": planner,
+    cpu_lat = [x * 1000 for x in result.loop.latencies_cpu]
+    return {"latency_cpu_p95_ms": percentile(cpu_lat, 95),
+            "latency_cpu_max_ms": max(cpu_lat) if cpu_lat else float("nan"),
+            "latency_wall_p95_ms": percentile([x * 1000 for x in result.loop.latencies], 95),"audio_s": seconds, "cpu_s": cpu, "wall_s": wall, "planner_s": planner,
             "replans": result.summary["replan_count"],
             "completed": result.summary["completed"],
             "cpu_per_audio_s": cpu / seconds,
@@ -131,6 +134,11 @@ def main() -> int:
         rows.append(("  session", f"{a['audio_s']:.1f} s audio, {a['cpu_s']:.2f} s CPU "
                      f"(planner {a['planner_s']:.2f} s, {a['replans']} replans), "
                      f"completed={a['completed']}", "", ""))
+        good = a["latency_cpu_p95_ms"] <= LATENCY_GOAL_MS
+        ok &= good
+        rows.append(("replan latency p95 in the demo session, CPU time",
+                     f"{a['latency_cpu_p95_ms']:.1f} ms (max {a['latency_cpu_max_ms']:.0f})",
+                     f"<= {LATENCY_GOAL_MS:.0f} ms", "ok" if good else "MISSED"))
     lat = bench_latency(args.replans, args.time_limit)
     gate = "p95_ms" if args.wall else "cpu_p95_ms"
     good = lat[gate] <= LATENCY_GOAL_MS
