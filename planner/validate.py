@@ -8,9 +8,12 @@ Semantics (those of VAL, the reference validator of the IPC):
 
 - A durative step ``t: (a x y) [d]`` is a start happening at ``t`` and an end
   happening at ``t + d``; an instantaneous step is one happening at ``t``.
-- Events closer than ``tolerance / 10`` to the first event of a group form one
-  happening (VAL's default tolerance is 0.01, so 0.001 apart is still "the same
-  time"). All conditions of a happening's events are checked in the state
+- Events no more than ``tolerance / 10`` after the first event of a group form
+  one happening. Our default tolerance is 0.001, as ``validate -t 0.001`` (the
+  setting for planners whose epsilon is 0.001, like ours and POPF); VAL's own
+  default, 0.01, makes events 0.001 apart simultaneous, so such plans fail
+  there. Interfering events in separate happenings, however close, are not an
+  error (VAL has no further epsilon check). All conditions of a happening's events are checked in the state
   before it; all effects are computed from that state and applied together
   (deletes before adds; additive updates of one fluent sum).
 - Two events of one happening interfere (VAL's mutex rule) when one changes an
@@ -273,6 +276,11 @@ class _World:
 # ------------------------------------------------------------- text for users
 
 
+def _t(x: float) -> str:
+    """A time as plans write it: three decimals, more when they would hide a difference."""
+    return f"{x:.3f}" if abs(x - round(x, 3)) < 1e-9 else f"{x:.6f}"
+
+
 def _fluent_text(key: tuple[str, ...]) -> str:
     return "(" + " ".join(key) + ")"
 
@@ -384,7 +392,7 @@ class _Event:
 
     def label(self) -> str:
         where = "" if self.part == "now" else f" [{self.part}]"
-        return f"{self.step.time:.3f}: {self.step.text()}{where}"
+        return f"{_t(self.step.time)}: {self.step.text()}{where}"
 
 
 # ----------------------------------------------------------------- validation
@@ -540,7 +548,7 @@ def _mutex(evs: list[_Event], reads: dict, writes: dict, t: float) -> None:
                     clash = "also changes"
                 if clash:
                     raise _Invalid("mutex", t, f"{a.label()} and {b.label()} interfere at "
-                                   f"{t:.3f}: the first changes {_fluent_text(key)}, "
+                                   f"{_t(t)}: the first changes {_fluent_text(key)}, "
                                    f"which the second {clash}")
 
 
@@ -586,9 +594,9 @@ def _check_invariants(world: _World, actions, state: _State, t: float, what: str
         for c in invariants:
             bad = world.first_false(c, start.env, state)
             if bad is not None:
-                raise _Invalid("invariant", t, f"{start.step.time:.3f}: {start.step.text()}: "
+                raise _Invalid("invariant", t, f"{_t(start.step.time)}: {start.step.text()}: "
                                f"over-all condition {_explain(world, bad, start.env, state)} "
-                               f"after {what} at {t:.3f}")
+                               f"after {what} at {_t(t)}")
 
 
 def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], tolerance: float,
@@ -646,7 +654,7 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
     bad = world.first_false(problem.goal, _Env({}), state)
     if bad is not None:
         raise _Invalid("goal", makespan, f"goal {_explain(world, bad, _Env({}), state)} at the end "
-                       f"of the plan ({makespan:.3f})")
+                       f"of the plan ({_t(makespan)})")
     return Result(True, makespan, values=dict(state.values))
 
 
@@ -686,7 +694,7 @@ def main(argv: list[str] | None = None) -> int:
         print("pddl-validate: interrupted", file=sys.stderr)
         return 130
     if result.valid:
-        print(f"valid makespan {result.makespan:.3f}")
+        print(f"valid makespan {_t(result.makespan)}")
         return EXIT_VALID
     print(f"invalid: {result.failure}")
     return EXIT_INVALID

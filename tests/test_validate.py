@@ -101,6 +101,9 @@ def test_happenings_closer_than_tolerance_over_ten_are_simultaneous(paper):
     _fails(validate(*paper, bad), "condition", "(not_busy)")
     # the same plan passes under a tolerance that separates them
     assert validate(*paper, bad, tolerance=0.0001).valid
+    # 0.0002 after is a separate happening: VAL (-t 0.001) accepts it, and so do we
+    close = _edit(PAPER_PLAN, "10.001: (classify", "10.0002: (classify")
+    assert validate(*paper, close).valid
 
 
 def test_dropped_action_leaves_a_condition_false(paper):
