@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import random
+import re
 import shutil
 import subprocess
 import sys
@@ -55,14 +56,15 @@ def val_binary() -> str | None:
     return shutil.which("validate") or shutil.which("Validate")
 
 
-def run_val(val: str, domain: Path, problem: Path, plan_text: str) -> bool:
-    """VAL's verdict on ``plan_text`` (exit status 0 and 'Plan valid' means valid)."""
+def run_val(val: str, domain: Path, problem: Path, plan_text: str) -> tuple[bool, float | None]:
+    """VAL's verdict on ``plan_text`` (exit 0 and 'Plan valid') and its 'Final value'."""
     with tempfile.NamedTemporaryFile("w", suffix=".plan", delete=False) as f:
         f.write(plan_text)
     try:
         r = subprocess.run([val, "-t", "0.001", str(domain), str(problem), f.name],
                            capture_output=True, text=True, timeout=120)
-        return r.returncode == 0 and "Plan valid" in r.stdout
+        final = re.search(r"Final value:\s*([-+0-9.eE]+)", r.stdout)
+        return r.returncode == 0 and "Plan valid" in r.stdout, float(final.group(1)) if final else None
     finally:
         os.unlink(f.name)
 
@@ -101,6 +103,7 @@ class Checker:
     disagree: int = 0
     ours_ok: int = 0
     val_ok: int = 0
+    metrics: int = 0  # valid plans whose :metric value was compared with VAL's
 
     def check(self, domain_path: Path, problem_path: Path, domain, problem, plan_text: str,
               rng: random.Random) -> tuple[bool, str]:
@@ -108,14 +111,19 @@ class Checker:
         note = "" if ours.valid else ours.failure
         if not self.val:
             return ours.valid, note
-        theirs = run_val(self.val, domain_path, problem_path, plan_text)
+        theirs, final = run_val(self.val, domain_path, problem_path, plan_text)
         self._count(ours.valid, theirs)
         if theirs != ours.valid:
             note = f"VAL says {'valid' if theirs else 'invalid'}; ours: {note or 'valid'}"
+        elif theirs and ours.metric is not None and final is not None:
+            self.metrics += 1
+            if abs(ours.metric - final) > 1e-3 * max(1.0, abs(final)):
+                self.disagree += 1
+                note = f"metric: ours {ours.metric:.6g}, VAL {final:.6g}"
         for mutant in mutations(plan_text, self.n_mutants, rng):
             self._count(validate(domain, problem, mutant).valid,
-                        run_val(self.val, domain_path, problem_path, mutant), mutant)
-        return ours.valid and theirs, note
+                        run_val(self.val, domain_path, problem_path, mutant)[0], mutant)
+        return ours.valid and theirs and not note, note
 
     def _count(self, ours: bool, theirs: bool, mutant: str | None = None) -> None:
         self.ours_ok += ours
@@ -378,7 +386,8 @@ def main(argv: list[str] | None = None) -> int:
     if val:
         total = checker.agree + checker.disagree
         print(f"validator vs VAL: {checker.agree}/{total} verdicts agree "
-              f"(plans and {checker.n_mutants} mutants each; ours valid {checker.ours_ok}, VAL valid {checker.val_ok})")
+              f"(plans and {checker.n_mutants} mutants each; ours valid {checker.ours_ok}, VAL valid {checker.val_ok}); "
+              f"metric values compared on {checker.metrics} plans")
     missed = [r for r in rows if not r.ok] + ([Row("val", "agreement", "", 0, None, "", False)]
                                                if checker.disagree else [])
     print("all goals met" if not missed else f"{len(missed)} goal(s) missed")

@@ -74,6 +74,7 @@ class Result:
     kind: str | None = None
     time: float | None = None
     values: dict[tuple[str, ...], float] = field(default_factory=dict, repr=False)
+    metric: float | None = None  # the problem's :metric at the end (VAL's "Final value")
 
     def __bool__(self) -> bool:
         return self.valid
@@ -215,6 +216,10 @@ class _World:
         if isinstance(e, ast.DurationVar):
             if env.duration is None:
                 raise _Undefined("?duration outside a durative action")
+            return env.duration
+        if isinstance(e, ast.TotalTime):  # only in a metric, where env.duration is the makespan
+            if env.duration is None:
+                raise _Undefined("(total-time) outside the metric")
             return env.duration
         raise _Undefined(f"unsupported expression {e!r}")
 
@@ -655,7 +660,13 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
     if bad is not None:
         raise _Invalid("goal", makespan, f"goal {_explain(world, bad, _Env({}), state)} at the end "
                        f"of the plan ({_t(makespan)})")
-    return Result(True, makespan, values=dict(state.values))
+    metric = None
+    if problem.metric is not None:
+        try:
+            metric = world.value(problem.metric.expr, _Env({}, makespan), state)
+        except _Undefined:
+            metric = None
+    return Result(True, makespan, values=dict(state.values), metric=metric)
 
 
 # --------------------------------------------------------------------- command
@@ -694,7 +705,8 @@ def main(argv: list[str] | None = None) -> int:
         print("pddl-validate: interrupted", file=sys.stderr)
         return 130
     if result.valid:
-        print(f"valid makespan {_t(result.makespan)}")
+        extra = "" if result.metric is None else f" metric {result.metric:.6g}"
+        print(f"valid makespan {_t(result.makespan)}{extra}")
         return EXIT_VALID
     print(f"invalid: {result.failure}")
     return EXIT_INVALID

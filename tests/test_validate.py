@@ -158,6 +158,8 @@ def test_zeno_plan_and_broken_invariant(zeno):
     assert result.valid, result.failure
     assert result.makespan == pytest.approx(4.326)
     assert result.values[("fuel", "plane1")] == pytest.approx(3956 - 678 * 4)
+    # :metric minimize (+ (* 4 (total-time)) (* 0.005 (total-fuel-used))), VAL's "Final value"
+    assert result.metric == pytest.approx(4 * 4.326 + 0.005 * 678 * 4)
     # flying away while person1 is still getting off: debark's over-all (at plane1 city0)
     bad = _edit(ZENO_PLAN, "0.902: (fly", "0.500: (fly")
     _fails(validate(*zeno, bad), "invariant", "debark person1 plane1 city0", "(at plane1 city0)")
