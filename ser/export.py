@@ -21,12 +21,12 @@ key                         shape           meaning
 ``lstm.{l}.b``              (4H,)           ``b_ih + b_hh``
 ``att.w``, ``att.b``        (A, H), (A,)    attention projection (pooling ``attention`` only)
 ``att.v``                   (A,)            attention scoring vector: score_t = v . tanh(W h_t + b)
-``head.{name}.w``           (C, H)          head ``name``; C classes, or 1 for a score head
+``head.{name}.w``           (C, H or H+2D)  head ``name``; C classes, or 1 for a score head
 ``head.{name}.b``           (C,)
 ==========================  ==============  =============================================
 
 ``config`` keys: ``input_dim``, ``hidden``, ``layers``, ``pooling`` (``mean`` |
-``attention``), ``decimate`` (frames of 10 ms averaged into one LSTM step),
+``attention``), ``input_stats`` (bool), ``decimate`` (frames of 10 ms averaged into one LSTM step),
 ``clip`` (normalised features are clipped to +-clip), ``temperature`` (arousal
 logits are divided by it before the softmax: calibration on the validation
 split), ``heads`` (name -> list of class names, or 1 for a sigmoid score
@@ -38,7 +38,9 @@ head; ``arousal`` is ``["low", "high"]``), ``feature_names`` and
 
 Forward pass: x = decimate(clip((features - mean) / std)), two LSTM layers
 (zero initial state), pooling over the utterance's steps (mean, or attention
-softmax-weighted sum), ``logits = W h + b`` per head; arousal probabilities are
+softmax-weighted sum); with ``input_stats`` (config) the pooled vector is
+followed by the mean and sqrt(variance + 1e-6) of x over the utterance's
+steps (so head width is H + 2D); ``logits = W h + b`` per head; arousal probabilities are
 ``softmax(logits / temperature)``.
 """
 
@@ -80,6 +82,7 @@ def build_config(model, stats: Stats, decimate: int, clip: float, temperature: f
         "layers": model.layers,
         "pooling": model.pooling,
         "attention_dim": model.attention_dim,
+        "input_stats": model.input_stats,
         "decimate": int(decimate),
         "clip": float(clip),
         "temperature": float(temperature),

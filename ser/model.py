@@ -7,6 +7,10 @@ missing (``-1`` for classes, NaN for the score): missing labels are masked out
 of the loss, never invented. :mod:`ser.runtime` mirrors :meth:`forward` in
 numpy; :mod:`ser.export` moves the weights across.
 
+With ``input_stats`` the heads also see the mean and standard deviation of
+the (normalised, decimated) input over the utterance, a skip path of
+utterance functionals beside the LSTM.
+
 Inputs are the prepared sequences of :func:`ser.runtime.prepare` (normalised
 and decimated frames), right-padded, with their lengths.
 """
@@ -25,7 +29,8 @@ SCORE_HEADS = ("naturalness",)
 class MultiTaskLSTM(nn.Module):
     def __init__(self, input_dim: int, hidden: int = 128, layers: int = 2, dropout: float = 0.3,
                  pooling: str = "mean", attention_dim: int = 64,
-                 tasks: tuple[str, ...] = ("arousal", "gender", "valence", "naturalness")):
+                 tasks: tuple[str, ...] = ("arousal", "gender", "valence", "naturalness"),
+                 input_stats: bool = False):
         super().__init__()
         if pooling not in ("mean", "attention"):
             raise ValueError(f"pooling must be mean or attention, not {pooling!r}")
@@ -33,6 +38,7 @@ class MultiTaskLSTM(nn.Module):
             raise ValueError("arousal is the main task and must be among the tasks")
         self.input_dim, self.hidden, self.layers = input_dim, hidden, layers
         self.pooling, self.attention_dim, self.tasks = pooling, attention_dim, tuple(tasks)
+        self.input_stats = bool(input_stats)
         self.lstm = nn.LSTM(input_dim, hidden, num_layers=layers, batch_first=True,
                             dropout=dropout if layers > 1 else 0.0)
         if pooling == "attention":
@@ -40,9 +46,10 @@ class MultiTaskLSTM(nn.Module):
             self.att_v = nn.Parameter(torch.randn(attention_dim) / attention_dim**0.5)
         self.drop = nn.Dropout(dropout)
         self.heads = nn.ModuleDict()
+        pooled = hidden + (2 * input_dim if self.input_stats else 0)
         for name in self.tasks:
             width = len(CLASS_HEADS[name]) if name in CLASS_HEADS else 1
-            self.heads[name] = nn.Linear(hidden, width)
+            self.heads[name] = nn.Linear(pooled, width)
 
     def head_spec(self) -> dict[str, list[str] | int]:
         """Head name -> class names, or 1 for a score head (the export's config)."""
@@ -60,8 +67,21 @@ class MultiTaskLSTM(nn.Module):
     def forward(self, x: torch.Tensor, lengths: torch.Tensor) -> dict[str, torch.Tensor]:
         """Logits per head; x (B, T, D) right-padded, lengths (B,)."""
         h, _ = self.lstm(x)
-        pooled = self.drop(self.pool(h, lengths))
+        pooled = self.pool(h, lengths)
+        if self.input_stats:
+            pooled = torch.cat([pooled, *input_moments(x, lengths)], dim=1)
+        pooled = self.drop(pooled)
         return {name: head(pooled) for name, head in self.heads.items()}
+
+
+def input_moments(x: torch.Tensor, lengths: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and standard deviation of the input over each utterance's real steps."""
+    mask = (torch.arange(x.shape[1], device=x.device)[None, :] < lengths[:, None])
+    m = mask.unsqueeze(-1).to(x.dtype)
+    n = m.sum(1).clamp_min(1.0)
+    mean = (x * m).sum(1) / n
+    var = (((x - mean[:, None]) * m) ** 2).sum(1) / n
+    return mean, torch.sqrt(var + 1e-6)
 
 
 def multitask_loss(logits: dict[str, torch.Tensor], targets: dict[str, torch.Tensor],

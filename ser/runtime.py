@@ -176,6 +176,12 @@ class ArousalModel:
                 x[row, : lengths[row]] = inputs[i]
             mask = np.arange(lengths.max())[None, :] < lengths[:, None]
             pooled = self._pool(self._lstm(x), mask)
+            if self.config.get("input_stats"):
+                m = mask[..., None].astype(np.float32)
+                n = np.maximum(m.sum(axis=1), 1.0)
+                mean = (x * m).sum(axis=1) / n
+                var = (((x - mean[:, None]) * m) ** 2).sum(axis=1) / n
+                pooled = np.concatenate([pooled, mean, np.sqrt(var + 1e-6)], axis=1)
             for name, k in self.heads.items():
                 logits = pooled @ self.w[f"head.{name}.w"].T + self.w[f"head.{name}.b"]
                 if name == "arousal":

@@ -56,7 +56,7 @@ DEFAULTS: dict = {
     "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
     "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
-              "attention_dim": 64},
+              "attention_dim": 64, "input_stats": False},
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3},
@@ -306,7 +306,7 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
     tasks = {k: float(v) for k, v in cfg["tasks"].items() if float(v) > 0 or k == "arousal"}
     m = cfg["model"]
     model = MultiTaskLSTM(inputs[0].shape[1], m["hidden"], m["layers"], m["dropout"],
-                          m["pooling"], m["attention_dim"], tuple(tasks))
+                          m["pooling"], m["attention_dim"], tuple(tasks), m["input_stats"])
     train_model = model
     if dist is not None:
         from torch.nn.parallel import DistributedDataParallel

@@ -31,10 +31,11 @@ def torch_probs(model, feats, stats, dec, clip, temperature):
     return torch.softmax(out["arousal"] / temperature, 1).numpy(), out
 
 
-@pytest.mark.parametrize("pooling", ["mean", "attention"])
-def test_export_matches_torch(tmp_path, pooling):
+@pytest.mark.parametrize("pooling,input_stats", [("mean", False), ("attention", False),
+                                                 ("attention", True)])
+def test_export_matches_torch(tmp_path, pooling, input_stats):
     torch.manual_seed(0)
-    model = MultiTaskLSTM(D, pooling=pooling).eval()
+    model = MultiTaskLSTM(D, pooling=pooling, input_stats=input_stats).eval()
     rng = np.random.default_rng(0)
     stats = Stats(rng.normal(size=D), rng.uniform(0.5, 2, size=D), 100.0)
     path = export(model, tmp_path / "m.npz", stats, decimate=4, clip=6.0, temperature=1.3)

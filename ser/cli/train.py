@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 from ser.errors import cli_guard
@@ -41,7 +42,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.seed is not None:
             overrides["train"]["seed"] = args.seed
     summary = train.run(args.config, overrides, progress=not args.quiet)
-    if summary.get("rank", 0) == 0:
+    if os.environ.get("RANK", "0") == "0":
         print(json.dumps({k: v for k, v in summary.items() if k != "validation"}))
         val = summary.get("validation")
         if val:
