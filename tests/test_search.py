@@ -167,3 +167,18 @@ def test_anytime_never_worse_than_first():
     best = plan(task, time_limit=2, anytime=True)
     assert _valid(task, best) is None
     assert best.makespan <= first.makespan + 1e-9
+
+
+def test_numeric_start_conditions_are_enforced():
+    # each switch costs one unit of battery and needs one at start: 1 unit lights one room only
+    domain = """(define (domain lamp) (:requirements :durative-actions :numeric-fluents)
+     (:predicates (lit ?r)) (:functions (battery))
+     (:durative-action switch :parameters (?r) :duration (= ?duration 1)
+      :condition (at start (>= (battery) 1))
+      :effect (and (at start (decrease (battery) 1)) (at end (lit ?r)))))"""
+    problem = """(define (problem p) (:domain lamp) (:objects a b)
+     (:init (= (battery) {b})) (:goal (and (lit a) (lit b))))"""
+    task = _task(domain, problem.format(b=2))
+    assert _valid(task, plan(task, time_limit=5)) is None
+    with pytest.raises(Unsolvable):
+        plan(_task(domain, problem.format(b=1)), time_limit=5)

@@ -184,6 +184,8 @@ class Searcher:
                     t = max(t, tr + EPSILON)
             if node.running and t > node.running[0][0] + TOLERANCE:
                 return None
+            if a.start.condition.num and not a.start.condition.test(node.atoms, node.values, d):
+                return None
             atoms, values = apply(a.start.effect, node.atoms, node.values, d)
             if a.durative:
                 if not a.invariant.test(atoms, values, d):
@@ -463,21 +465,25 @@ def plan(task: Task, state: State | None = None, time_limit: float = 10.0, anyti
         raise (Unsolvable if exhausted else Timeout)(
             "search space exhausted" if exhausted else f"no plan within {time_limit:g} s")
     best, makespan = _finish(task, searcher, root, fixed, goal)
-    best.stats = {"first_plan_s": round(_time.monotonic() - t0, 3), "makespan": makespan}
+    first_s = round(_time.monotonic() - t0, 3)
+    best.stats = {"first_plan_s": first_s}
     if on_plan:
         on_plan(best)
-    if anytime:
-        for weight in (3.0, 2.0, 1.5, 1.2, 1.0):
-            if _time.monotonic() > deadline:
+    if anytime:  # bounded greedy restarts: each must end earlier (in search time) than the last
+        bound, rounds = goal.time, 1
+        while _time.monotonic() < deadline:
+            goal, exhausted = searcher.eager(root, deadline, bound=bound - EPSILON)
+            if goal is None:
                 break
-            goal, exhausted = searcher.gbfs(root, deadline, bound=makespan, weight=weight)
-            if goal is not None:
-                p, m = _finish(task, searcher, root, fixed, goal)
-                if m < makespan - TOLERANCE:
-                    best, makespan = p, m
-                    best.stats = {"makespan": m, "weight": weight}
-                    if on_plan:
-                        on_plan(best)
+            bound, rounds = goal.time, rounds + 1
+            p, m = _finish(task, searcher, root, fixed, goal)
+            if m < makespan - TOLERANCE:
+                best, makespan = p, m
+                best.stats = {"first_plan_s": first_s, "improved_at_s": round(_time.monotonic() - t0, 3)}
+                if on_plan:
+                    on_plan(best)
+        best.stats["rounds"] = rounds
+        best.stats["optimal_in_search_space"] = bool(goal is None and exhausted)
     best.stats.update(makespan=round(makespan, 6), expanded=searcher.expanded,
                       evaluated=searcher.evaluated, generated=searcher.generated,
                       seconds=round(_time.monotonic() - t0, 3), steps=len(best))
