@@ -254,8 +254,12 @@ def _duration_fluents(action: GroundAction) -> frozenset[int]:
     return frozenset(fl)
 
 
-def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluents=None) -> Task:
-    """Ground ``problem`` over ``domain``; ``init_atoms``/``init_fluents`` override its init."""
+def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluents=None,
+           keep=()) -> Task:
+    """Ground ``problem`` over ``domain``; ``init_atoms``/``init_fluents`` override its init.
+
+    ``keep``: (name, args) of actions to keep even if unreachable (actions already running).
+    """
     if init_fluents is not None:
         problem = ast.Problem(problem.name, problem.domain_name, problem.objects, problem.init_atoms,
                               dict(init_fluents), problem.goal, problem.metric, problem.source)
@@ -272,7 +276,7 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
     if not goal_ok:
         goal = Condition(num=(("=", ("c", 1.0)),))
     init_atoms_ids = frozenset(g.atom_id(k) for k in g.init_set if k[0] in g.fluent_preds)
-    actions = _reachable(actions, init_atoms_ids)
+    actions, reached = _reachable(actions, init_atoms_ids, set(keep))
     # the duration reads fluents at start: make that visible to the mutex test
     fixed = []
     for i, a in enumerate(actions):
@@ -290,10 +294,11 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
         fluents[i] = k
     values = tuple(g.init_values.get(k, math.nan) for k in fluents)
     statics = {k: v for k, v in g.init_values.items() if k[0] not in g.fluent_funcs}
-    return Task(atoms, fluents, fixed, init_atoms_ids, values, goal, statics, domain, problem)
+    return Task(atoms, fluents, fixed, init_atoms_ids, values, goal, statics, domain, problem,
+                fluent_predicates=frozenset(g.fluent_preds), reachable=frozenset(reached))
 
 
-def _reachable(actions: list[GroundAction], init: frozenset[int]) -> list[GroundAction]:
+def _reachable(actions: list[GroundAction], init: frozenset[int], keep=frozenset()):
     """Actions whose delete-relaxed start/invariant/end conditions can become true."""
     need: list[int] = []
     users: dict[int, list[int]] = {}
@@ -304,7 +309,7 @@ def _reachable(actions: list[GroundAction], init: frozenset[int]) -> list[Ground
             users.setdefault(p, []).append(i)
     reached = set(init)
     todo = list(init)
-    fired = [n == 0 for n in need]
+    fired = [n == 0 or (a.name, a.args) in keep for n, a in zip(need, actions)]
     queue = [i for i, f in enumerate(fired) if f]
     while queue or todo:
         while todo:
@@ -323,4 +328,4 @@ def _reachable(actions: list[GroundAction], init: frozenset[int]) -> list[Ground
             for p in adds - reached:
                 reached.add(p)
                 todo.append(p)
-    return [a for a, f in zip(actions, fired) if f]
+    return [a for a, f in zip(actions, fired) if f], reached

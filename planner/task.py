@@ -191,7 +191,9 @@ class Task:
     static_values: dict[tuple[str, ...], float] = field(default_factory=dict)
     domain: object = None  # the lifted ast.Domain / ast.Problem it came from (re-grounding)
     problem: object = None
-    metric_fluent_weight: float = 0.0
+    metric_fluent_weight: float = 0.0  # unused: the planner minimises total time
+    fluent_predicates: frozenset[str] = frozenset()  # predicates some effect changes
+    reachable: frozenset[int] | None = None  # atoms the relaxed reachability pass reached
 
     def __post_init__(self):
         self.atom_index = {a: i for i, a in enumerate(self.atoms)}

@@ -182,3 +182,15 @@ def test_numeric_start_conditions_are_enforced():
     assert _valid(task, plan(task, time_limit=5)) is None
     with pytest.raises(Unsolvable):
         plan(_task(domain, problem.format(b=1)), time_limit=5)
+
+
+def test_unexpected_state_is_regrounded():
+    # the toy turns up at home (say a child moved it): pickup at home was pruned when grounding
+    task = _task()
+    assert ("pickup", ("kenny", "t1", "home")) not in task.action_index
+    state = State(5.0, frozenset({("robot_at", "kenny", "home"), ("free", "kenny"), ("box_at", "boxw"),
+                                  ("toy_at", "t1", "home"), ("not_busy",)}),
+                  {("pleasure", "c1"): 0.3, ("pleasure", "c2"): 0.3})
+    p = plan(task, state=state, time_limit=5)
+    assert p.steps[0].name == "pickup" and p.steps[0].args == ("kenny", "t1", "home")
+    assert p.steps[0].time == pytest.approx(5.0)

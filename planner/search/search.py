@@ -13,6 +13,7 @@ Plans are compressed to earliest start times before they are compared.
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
 import math
@@ -20,7 +21,7 @@ import time as _time
 
 from ..plan import Plan, Step
 from ..state import State
-from ..task import EPSILON, TOLERANCE, Task, apply, evaluate, fluents_of, uses_duration
+from ..task import EPSILON, TOLERANCE, Condition, Task, apply, evaluate, fluents_of, uses_duration
 from .heuristic import INF, RelaxedPlanHeuristic, linear_in
 from .schedule import Happening, check, compress
 
@@ -445,6 +446,47 @@ def _merge_fixed(seq: list[Happening], fixed: list[Happening]) -> list[Happening
     return out
 
 
+def regrounded(task: Task, state: State) -> Task:
+    """``task``, or the task grounded afresh from ``state`` when the state reached atoms the
+    original grounding pruned (an unexpected outcome) or names a running action it lacks.
+    The goal is carried over by name, so a goal the caller replaced survives."""
+    unknown = [a for a in state.atoms if a[0] in task.fluent_predicates and
+               (a not in task.atom_index or (task.reachable is not None
+                                             and task.atom_index[a] not in task.reachable))]
+    missing = [r for r in state.running if (r.name, tuple(r.args)) not in task.action_index]
+    if not unknown and not missing:
+        return task
+    if task.domain is None or task.problem is None:
+        raise ValueError(f"state has atoms/actions the task lacks: {(unknown + missing)[:3]}")
+    from ..ground import ground
+    from ..pddl import ast
+    atoms = [a for a in task.problem.init_atoms if a.predicate not in task.fluent_predicates]
+    atoms += [ast.Atom(a[0], tuple(a[1:])) for a in state.atoms]
+    fluents = {ast.FluentRef(k[0], tuple(k[1:])): v for k, v in task.static_values.items()}
+    fluents.update({ast.FluentRef(k[0], tuple(k[1:])): v for k, v in state.fluents.items()})
+    new = ground(task.domain, task.problem, atoms, fluents, keep=[(r.name, tuple(r.args)) for r in state.running])
+    missing = [r for r in state.running if (r.name, tuple(r.args)) not in new.action_index]
+    if missing:
+        raise ValueError(f"running action ({missing[0].name} {' '.join(missing[0].args)}) is not in the domain")
+    pos = [task.atoms[i] for i in task.goal.pos]
+    if any(a not in new.atom_index for a in pos):
+        raise Unsolvable("a goal atom can no longer be reached")
+    fmap = {i: new.fluent_index.get(f) for i, f in enumerate(task.fluents)}
+    goal = Condition(frozenset(new.atom_index[a] for a in pos),
+                     frozenset(new.atom_index[task.atoms[i]] for i in task.goal.neg
+                               if task.atoms[i] in new.atom_index),
+                     tuple((op, _remap(e, fmap)) for op, e in task.goal.num))
+    return dataclasses.replace(new, goal=goal)
+
+
+def _remap(e, fmap):
+    if e[0] == "f":
+        return ("f", fmap[e[1]]) if fmap.get(e[1]) is not None else ("c", math.nan)
+    if e[0] in ("c", "d"):
+        return e
+    return (e[0], *(_remap(x, fmap) for x in e[1:]))
+
+
 def plan(task: Task, state: State | None = None, time_limit: float = 10.0, anytime: bool = False,
          on_plan=None) -> Plan:
     """A valid plan from ``state`` (default: the task's initial state).
@@ -456,6 +498,8 @@ def plan(task: Task, state: State | None = None, time_limit: float = 10.0, anyti
     """
     t0 = _time.monotonic()
     deadline = t0 + time_limit
+    if state is not None:
+        task = regrounded(task, state)
     searcher = Searcher(task)
     root, fixed = _root(task, state)
     goal, exhausted = searcher.ehc(root, deadline), False
