@@ -117,7 +117,8 @@ def test_unsolvable_problem_is_reported_unsolvable():
 
 
 def test_generator_command_writes_both_files(tmp_path):
-    assert gen.main(["--toys", "4", "--children", "3", "--seed", "2", str(tmp_path)]) == 0
-    _parse((tmp_path / "domain.pddl").read_text(), (tmp_path / "problem.pddl").read_text())
+    assert gen.main(["--toys", "4", "--children", "3", "--seed", "2", "--witness", str(tmp_path)]) == 0
+    parsed = _parse((tmp_path / "domain.pddl").read_text(), (tmp_path / "problem.pddl").read_text())
+    assert validate(*parsed, (tmp_path / "witness.plan").read_text()).valid
     with pytest.raises(ValueError):
         gen.generate(0, 3)

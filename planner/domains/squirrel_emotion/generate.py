@@ -365,14 +365,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--unsolvable", action="store_true", help="a goal box that stands nowhere")
     ap.add_argument("--paper", action="store_true", help="write the paper's domain and problem")
+    ap.add_argument("--witness", action="store_true",
+                    help="also write witness.plan, the constructive plan (README)")
     args = ap.parse_args(argv)
     if args.paper:
         domain, problem = domain_text(3), paper_problem_text()
+        toys = ["toy1", "toy2", "toy3"]
+        inst = Instance(toys, ["box1"], dict.fromkeys(toys, "box1"), PAPER_CHILDREN, {"box1": "box1_wp"})
     else:
         domain, problem = generate(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
+        inst = instance(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "domain.pddl").write_text(domain, encoding="utf-8")
     (args.out / "problem.pddl").write_text(problem, encoding="utf-8")
+    if args.witness:
+        (args.out / "witness.plan").write_text(witness_plan(inst), encoding="utf-8")
     return 0
 
 
