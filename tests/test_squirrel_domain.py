@@ -122,3 +122,36 @@ def test_generator_command_writes_both_files(tmp_path):
     assert validate(*parsed, (tmp_path / "witness.plan").read_text()).valid
     with pytest.raises(ValueError):
         gen.generate(0, 3)
+
+
+# The paper's plan (its Fig. "A possible plan"), verbatim.
+PAPER_FIGURE_PLAN = """\
+0.000: (move kenny kenny_wp toy1_wp)  [10.000]
+10.001: (classify kenny toy1 toy1_wp)  [60.000]
+70.002: (kid_give c1 kenny toy1 toy1_wp toy1_wp)  [60.000]
+130.003: (move kenny toy1_wp toy3_wp)  [10.000]
+140.004: (classify kenny toy3 toy3_wp)  [60.000]
+200.005: (accomodate-distress c1)  [30.000]
+230.006: (move kenny toy3_wp box1_wp)  [10.000]
+240.007: (tidy kenny toy1 box1 box1_wp)  [30.000]
+270.008: (improve-distress c3)  [30.000]
+300.009: (kid_give c3 kenny toy3 box1_wp toy3_wp)  [60.000]
+360.010: (tidy kenny toy3 box1 box1_wp)  [30.000]
+390.011: (improve-distress c2)  [30.000]
+420.012: (improve-sadness c1)  [10.000]
+430.013: (move kenny box1_wp toy2_wp)  [10.000]
+440.014: (classify kenny toy2 toy2_wp)  [60.000]
+500.015: (improve-sadness c1)  [10.000]
+510.016: (pickup kenny toy2 toy2_wp)  [60.000]
+570.017: (improve-sadness c1)  [10.000]
+580.018: (move kenny toy2_wp box1_wp)  [10.000]
+590.019: (tidy kenny toy2 box1 box1_wp)  [30.000]
+"""
+
+
+def test_the_papers_own_plan_fails_where_the_readme_says(paper):
+    result = validate(*paper, PAPER_FIGURE_PLAN)
+    assert result.kind == "step" and "accomodate-distress" in result.failure
+    fixed = validate(*paper, PAPER_FIGURE_PLAN.replace("accomodate", "accommodate"))
+    assert fixed.kind == "condition" and fixed.time == pytest.approx(270.008)
+    assert "(improve-distress c3)" in fixed.failure and "(<= (pleasure c3) 0.4)" in fixed.failure
