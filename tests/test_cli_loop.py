@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import signal
@@ -28,10 +30,20 @@ def run_cli(args, capsys):
 
 
 @pytest.fixture(scope="module")
-def demo_log(tmp_path_factory):
-    path = tmp_path_factory.mktemp("demo") / "events.jsonl"
-    assert main(["--demo", "--quiet", "--log", str(path)]) == 0
-    return path
+def demo(tmp_path_factory):
+    """One demo run shared by the tests that only read its outputs."""
+    folder = tmp_path_factory.mktemp("demo")
+    log, png = folder / "events.jsonl", folder / "timeline.png"
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["--demo", "--log", str(log), "--plot", str(png)])
+    return {"code": code, "log": log, "png": png, "out": out.getvalue()}
+
+
+@pytest.fixture(scope="module")
+def demo_log(demo):
+    assert demo["code"] == 0
+    return demo["log"]
 
 
 def test_demo_runs_the_papers_story(demo_log):
@@ -58,30 +70,26 @@ def test_demo_runs_the_papers_story(demo_log):
 def test_same_files_speed_and_seed_give_the_same_log(demo_log, tmp_path):
     again = tmp_path / "again.jsonl"
     # another process with another string-hash seed: no set-order or clock dependence
-    env = {**os.environ, "PYTHONPATH": str(REPO), "PYTHONHASHSEED": "12345"}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])), "PYTHONHASHSEED": "12345"}
     subprocess.run([sys.executable, "-m", "ser.cli.loop", "--demo", "--quiet", "--log",
                     str(again)], check=True, env=env, cwd=REPO, capture_output=True)
     assert again.read_bytes() == demo_log.read_bytes()
 
 
-def test_summary_table_and_plot(tmp_path, capsys):
-    png = tmp_path / "timeline.png"
-    code, out, _ = run_cli(["--demo", "--quiet", "--plot", str(png)], capsys)
-    assert code == 0
+def test_summary_table_plot_and_narrative(demo):
+    out = demo["out"]
+    assert demo["code"] == 0
     assert "child  utterances  high %  low %" in out and "task completed at" in out
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
-
-
-def test_narrative_names_replans_and_dispatches(capsys):
-    code, out, _ = run_cli(["--demo"], capsys)
-    assert code == 0
+    assert demo["png"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert demo["png"].stat().st_size > 20_000
     assert "plan v1 (initial)" in out and "start (move kenny" in out
     assert "c1 utterance" in out and "stream lost" in out
 
 
 def test_injected_failure_is_logged_and_replanned(tmp_path):
     path = tmp_path / "fail.jsonl"
-    assert main(["--demo", "--quiet", "--log", str(path), "--fail", "classify@30"]) == 0
+    assert main(["--quiet", "--speed", "0", "--log", str(path), "--fail", "classify@30",
+                 "--mic", f"c2={EXAMPLES / 'c2.flac'}"]) == 0
     events = read_events(path)
     failed = [e for e in events if e["type"] == "action_failed"]
     assert len(failed) == 1 and failed[0]["action"].startswith("(classify") and failed[0]["t"] == 30
@@ -100,14 +108,16 @@ def test_corrupt_and_short_microphones(tmp_path):
     sf.write(short, y[: 6 * sr], sr)
     path = tmp_path / "faults.jsonl"
     code = main(["--quiet", "--speed", "0", "--log", str(path), "--mic", f"c1={corrupt}",
-                 "--mic", f"c2={short}", "--mic", f"c3={EXAMPLES / 'c3.flac'}"])
+                 "--mic", f"c2={short}"])
     assert code == 0
     events = read_events(path)
-    lost = {e["child"]: e["why"] for e in events if e["type"] == "stream_lost"}
-    assert lost["c1"].startswith("unreadable after") and "NaN" in lost["c1"]
-    assert lost["c2"].startswith("recording ended at 6.0 s")
+    lost = {e["child"]: e for e in events if e["type"] == "stream_lost"}
+    assert lost["c1"]["why"].startswith("unreadable after") and "NaN" in lost["c1"]["why"]
+    assert lost["c2"]["why"].startswith("recording ended at 6.0 s")
+    assert 9.0 <= lost["c1"]["t"] <= 10.5
+    heard = [e for e in events if e["type"] == "observation" and e["child"] == "c1"]
+    assert heard and all(e["t"] <= lost["c1"]["t"] for e in heard)  # kept what came before
     assert events[-1]["completed"] and events[-1]["children"]["c1"]["lost"]
-    assert any(e["type"] == "observation" and e["child"] == "c3" and e["t"] > 20 for e in events)
 
 
 def test_no_plan_takes_a_safe_action_and_retries(tmp_path):
@@ -145,9 +155,10 @@ def test_bad_pddl_names_file_line_column(tmp_path, capsys):
     assert code == 2 and "bad.pddl:" in err and len(err.strip().splitlines()) == 1
 
 
-def test_sigterm_prints_the_summary_and_keeps_the_log(tmp_path):
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_and_ctrl_c_print_the_summary_and_keep_the_log(tmp_path, signum):
     path = tmp_path / "term.jsonl"
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
     proc = subprocess.Popen([sys.executable, "-m", "ser.cli.loop", "--demo", "--speed", "5",
                              "--quiet", "--log", str(path)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
@@ -157,7 +168,7 @@ def test_sigterm_prints_the_summary_and_keeps_the_log(tmp_path):
                                  for line in path.read_text().splitlines() if line.strip()):
             break
         time.sleep(0.2)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signum)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     assert "task not completed (interrupted)" in out

@@ -101,7 +101,8 @@ def _narrate(event: dict) -> None:
     print(f"{head} {line}", flush=True)
 
 
-def print_summary(summary: dict, out=sys.stdout) -> None:
+def print_summary(summary: dict, out=None) -> None:
+    out = out or sys.stdout
     print("\nchild  utterances  high %  low %  pleasure  arousal  dominance  stream", file=out)
     for child, c in summary["children"].items():
         pad = "  ".join(f"{c.get(k, float('nan')):+8.2f}" for k in ("pleasure", "arousal",
