@@ -5,6 +5,32 @@ one child carry ``child``. Floats are rounded to microseconds and keys keep
 their insertion order, so a run on the simulated clock writes the same bytes
 every time (the determinism the loop promises). Wall-clock measurements are
 only written when asked for (``timing=True``), because they differ run to run.
+
+Event types (besides ``t``, ``type`` and ``child``):
+
+- ``start``: run metadata (seed, files), ``children``, ``threshold``, ``tick``,
+  ``fluents`` (every numeric fluent's initial value, keyed ``"arousal c1"``);
+- ``observation``: ``fluent``, ``value`` (the sensor's estimate), ``confidence``,
+  ``before`` / ``belief`` (the believed value before and after fusing it),
+  ``predicted`` (what the current plan expected), plus the sensor's detail
+  (speech: utterance ``start``, ``end``, ``p_high``, ``label``);
+- ``prediction_error``: ``belief``, ``predicted``, ``error`` above the threshold;
+- ``plan_broken``: the ``action`` whose ``condition`` (``when``: start, over_all,
+  end) fails at time ``at`` if the plan goes on from the believed state;
+- ``replan``: ``reason`` (initial, conditions, arousal_deviation, action_failed,
+  goal_changed, retry), ``also`` (other reasons at that instant), ``version``,
+  ``kind`` (plan, fallback, wait), ``latency`` (loop seconds from trigger to the
+  new plan; 0 on the simulated clock), ``steps``, ``makespan``, and with timing
+  ``compute_ms``; followed by ``plan``: ``version`` and ``steps`` (IPC lines);
+- ``dispatch`` / ``action_end``: ``action``, ``version``, ``changed`` (fluents the
+  happening changed); ``action_failed``, ``action_aborted``, ``blocked``;
+- ``no_plan``: ``why`` (unsolvable, timeout, ...), ``then`` (fallback, wait),
+  ``action``, ``retry_at``; ``replan_storm``;
+- ``stream_lost``: ``why``; ``estimate_stale``: ``fluent``, ``belief``, ``confidence``;
+- ``goal_change``, ``goal_reached``, ``stopped``, ``interrupted``;
+- ``summary`` (last): ``completed``, ``completion_time``, ``replans`` by reason,
+  ``replan_count``, ``plan_versions``, ``dispatched``, ``failed``, ``children``
+  (per child: utterances, high_pct, low_pct, observations, lost, final P/A/D).
 """
 
 from __future__ import annotations
