@@ -331,8 +331,11 @@ class Loop:
         result = self.replanner.replan(self.state, running, self.goal, t)
         self.compute.append(result.compute_s)
         steps = result.steps
-        if self.clock.wall and steps:
-            lag = max(0.0, self.clock.now() - t)
+        # on a wall clock the world went on while the planner thought: start the plan that
+        # much later (the planner's own time only; a loop running behind its clock is
+        # already late for everything, and shifting by that would leave the robot idle)
+        lag = result.compute_s * self.clock.speed if self.clock.wall else 0.0
+        if lag and steps:
             steps = [s.shifted(lag) for s in steps]
         if result.kind != "plan":
             self.log.emit(t, "no_plan", why=result.no_plan_reason, then=result.kind,
@@ -342,7 +345,7 @@ class Loop:
         self.version += 1
         pred = simulate(self.model, self.state, running, steps, t)
         self.monitor.prediction = pred
-        latency = max(0.0, self.clock.now() - t) if self.clock.wall else 0.0
+        latency = lag
         fields = dict(reason=reason, also=also, version=self.version, kind=result.kind,
                       latency=latency, steps=len(steps),
                       makespan=max((s.end for s in steps), default=t), **detail)
