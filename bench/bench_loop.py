@@ -66,7 +66,7 @@ def audio_seconds(paths) -> float:
     return max(sf.info(str(p)).duration for p in paths)
 
 
-def bench_audio(time_limit: float) -> dict:
+def bench_audio(time_limit: float, chunk: float) -> dict:
     mics = {c: str(EXAMPLES / f"{c}.flac") for c in ("c1", "c2", "c3")}
     seconds = audio_seconds(mics.values())
     model = hookup.build_model(*hookup.default_files(), time_limit=time_limit)
@@ -74,7 +74,8 @@ def bench_audio(time_limit: float) -> dict:
 
     recognizer = Recognizer.from_pretrained()
     cpu0, wall0 = time.process_time(), time.perf_counter()
-    result = hookup.run_session(model, mics, speed=0, log=EventLog(), recognizer=recognizer)
+    result = hookup.run_session(model, mics, speed=0, log=EventLog(), recognizer=recognizer,
+                                config=LoopConfig(tick=chunk))
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
     planner = sum(result.loop.compute)
@@ -117,16 +118,18 @@ def main() -> int:
     parser.add_argument("--replans", type=int, default=40)
     parser.add_argument("--time-limit", type=float, default=30.0)
     parser.add_argument("--skip-audio", action="store_true")
+    parser.add_argument("--chunk", type=float, default=0.1,
+                        help="seconds of audio per microphone read (ser-loop --chunk)")
     parser.add_argument("--wall", action="store_true",
                         help="judge latency by wall clock (on an unshared core) instead of CPU time")
     args = parser.parse_args()
     ok = True
     rows = []
     if not args.skip_audio:
-        a = bench_audio(args.time_limit)
+        a = bench_audio(args.time_limit, args.chunk)
         good = a["cpu_per_audio_s"] <= CPU_GOAL
         ok &= good
-        rows.append(("loop CPU per second of session audio (3 children)",
+        rows.append((f"loop CPU per second of session audio (3 children, chunk {args.chunk:g} s)",
                      f"{100 * a['cpu_per_audio_s']:.2f} % of a core", f"<= {100 * CPU_GOAL:.0f} %",
                      "ok" if good else "MISSED"))
         rows.append(("  per second of one stream's audio", f"{100 * a['cpu_per_stream_audio_s']:.2f} %",

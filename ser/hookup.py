@@ -225,17 +225,18 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
         from ser.recognize import Recognizer
 
         recognizer = Recognizer.from_pretrained()
+    config = config or LoopConfig(tick=CHUNK_SECONDS)
     if source_factory is None:
         from ser.audio import FileSource
 
         def source_factory(path):
-            return FileSource(path, chunk_seconds=CHUNK_SECONDS, speed=0.0)
+            # one chunk per tick of the loop; the loop's clock does the pacing
+            return FileSource(path, chunk_seconds=config.tick, speed=0.0)
 
     sensors = [SpeechSensor(child, source_factory(path), recognizer.stream(),
                             filter_config=filter_config)
                for child, path in sorted(mics.items())]
     log = log or EventLog()
-    loop = Loop(model, make_clock(speed), log, sensors, config or LoopConfig(tick=CHUNK_SECONDS),
-                specs, meta=meta)
+    loop = Loop(model, make_clock(speed), log, sensors, config, specs, meta=meta)
     summary = loop.run()
     return SessionResult(summary, summary["children"], loop, log)

@@ -47,6 +47,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help="planner time limit per replan (default 30 s at --speed 0, where "
                              "a run must not depend on the machine's speed, else 5 s)")
+    parser.add_argument("--chunk", type=float, default=0.1, metavar="S",
+                        help="seconds of audio per microphone read, one per tick of the loop (0.1)")
     parser.add_argument("--max-time", type=float, default=3600.0, metavar="S",
                         help="stop the loop at S seconds of its clock (3600)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -63,6 +65,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("give at least one --mic CHILD=FILE, or --demo")
     if args.threshold <= 0 or args.time_limit <= 0 or args.max_time <= 0:
         parser.error("--threshold, --time-limit and --max-time must be positive")
+    if not 0.01 <= args.chunk <= 5.0:
+        parser.error("--chunk must lie between 0.01 and 5 seconds")
     return args
 
 
@@ -152,11 +156,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = hookup.run_session(
             model, mics, speed=args.speed, log=log, failures=args.fail,
-            config=LoopConfig(tick=hookup.CHUNK_SECONDS, threshold=args.threshold,
+            config=LoopConfig(tick=args.chunk, threshold=args.threshold,
                               max_time=args.max_time),
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
                   "mics": {c: Path(p).name for c, p in sorted(mics.items())},
-                  "speed": args.speed})
+                  "speed": args.speed, "chunk": args.chunk})
     finally:
         signal.signal(signal.SIGTERM, previous)
         log.close()
