@@ -99,6 +99,9 @@ class RelaxedPlanHeuristic:
             const = all(x[0] == "c" for _, x in a.duration)
             self.dur_const.append(task.duration_bounds(a, ()) if const else None)
         self.goal = tuple(task.goal.pos) + tuple(cid(c) for c in task.goal.num)
+        goal_atoms = task.goal.pos
+        # goals an action destroys: a relaxed plan using it must achieve them again
+        self.breaks = [(a.start.effect.delete | a.end.effect.delete) & goal_atoms for a in task.actions]
         self.conds = [None] * len(conds)
         for c, i in conds.items():
             self.conds[i - na] = c
@@ -134,7 +137,9 @@ class RelaxedPlanHeuristic:
         return max(lo, 0.001), hi
 
     def __call__(self, atoms, values, running, now: float = 0.0):
-        """(h_ff, h_time, preferred action ids, running-needed flag); h_ff is inf at dead ends.
+        """(h_ff, h_time, preferred ids, running-needed flag, relaxed plan in time order).
+
+        h_ff is inf at dead ends.
 
         ``running``: sequence of (end_time, action_id, duration).
         """
@@ -237,7 +242,7 @@ class RelaxedPlanHeuristic:
             if not changed:
                 break
         if any(ftime[g] == INF for g in goal):
-            return INF, INF, (), False
+            return INF, INF, (), False, []
         # relaxed plan extraction
         count: dict[int, int] = {}
         expanded = set()
@@ -263,9 +268,14 @@ class RelaxedPlanHeuristic:
             if s not in expanded:
                 expanded.add(s)
                 stack.extend(self.pre[s])
+        broken = set()
+        for a in count:
+            if self.breaks[a]:
+                broken |= self.breaks[a] & atoms
         h_time = max([ftime[g] for g in goal] + [e - now for e, _, _ in running] + [0.0])
         preferred = tuple(a for a in count if atime[a] == 0.0)
-        return sum(count.values()), h_time, preferred, running_needed
+        relaxed_plan = sorted(count, key=lambda a: atime[a])
+        return sum(count.values()) + len(broken), h_time, preferred, running_needed, relaxed_plan
 
 
 def linear_in(e, f: int, values, duration=math.nan):

@@ -92,6 +92,7 @@ class Searcher:
             for f in fl:
                 self.other_conds.setdefault(f, []).append(cond)
         self.expanded = self.generated = self.evaluated = 0
+        self.use_lookahead = True
 
     # ------------------------------------------------------------ successors
     def applicable(self, node: Node):
@@ -251,7 +252,7 @@ class Searcher:
                     seen.add(k)
                     self.expanded += 1
                     if self.is_goal(child):
-                        return child, (0, 0.0, (), False)
+                        return child, (0, 0.0, (), False, [])
                     hc = self.evaluate(child)
                     if hc[0] == INF:
                         continue
@@ -325,6 +326,27 @@ class Searcher:
         return None, True
 
 
+    def lookahead(self, node: Node, relaxed_plan: list[int]) -> Node | None:
+        """YAHSP-style: run the relaxed plan's actions as far as they apply, letting time pass."""
+        todo, cur = list(relaxed_plan), node
+        for _ in range(4 * len(todo) + 8):
+            nxt = None
+            for i in todo:
+                a = self.task.actions[i]
+                c = a.start.condition
+                if c.pos <= cur.atoms and not (c.neg & cur.atoms):
+                    ds = self.durations(a, cur.values)
+                    nxt = self.apply(cur, ("start", i, ds[len(ds) // 2])) if ds else None
+                    if nxt is not None:
+                        todo.remove(i)
+                        break
+            if nxt is None and cur.running:
+                nxt = self.apply(cur, ("end",))
+            if nxt is None:
+                break
+            cur = nxt
+        return cur if cur is not node else None
+
     def eager(self, root: Node, deadline: float, bound: float = INF, weight: float | None = None):
         """Eager best-first search (children ranked by their own h), preferred-operator queue.
 
@@ -358,6 +380,17 @@ class Searcher:
             _, node, h = heapq.heappop(queues[use])
             self.expanded += 1
             preferred = set(h[2])
+            if self.use_lookahead and weight is None:
+                far = self.lookahead(node, h[4])
+                if far is not None and closed.get(far.key(), INF) > far.time + TOLERANCE:
+                    closed[far.key()] = far.time
+                    if self.is_goal(far) and far.time < bound - TOLERANCE:
+                        return far, False
+                    hf = self.evaluate(far)
+                    if hf[0] < h[0] and far.time + hf[1] < bound - TOLERANCE:
+                        entry = (key(far, hf), far, hf)
+                        heapq.heappush(queues[1], entry)
+                        heapq.heappush(queues[0], entry)
             for op in self.successors(node):
                 child = self.apply(node, op)
                 self.generated += 1
