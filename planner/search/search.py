@@ -92,7 +92,7 @@ class Searcher:
             for f in fl:
                 self.other_conds.setdefault(f, []).append(cond)
         self.expanded = self.generated = self.evaluated = 0
-        self.use_lookahead = True
+        self.use_lookahead = False  # measured: no gain on driverlog; kept for experiments
 
     # ------------------------------------------------------------ successors
     def applicable(self, node: Node):
