@@ -150,6 +150,13 @@ class SpeechSensor:
                 out.append(self._observation(t, result))
         return out
 
+    def close(self, t: float) -> list:
+        """The loop stops early: the utterance still open is classified, nothing is lost."""
+        if self._done:
+            return []
+        self._done = True
+        return [self._observation(t, result) for result in self._stream.flush()]
+
     def _finish(self, t: float, out: list, reason: str) -> None:
         for result in self._stream.flush():
             out.append(self._observation(t, result))

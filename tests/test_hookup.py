@@ -173,3 +173,23 @@ def test_sensor_polls_in_step_with_the_loop_clock():
     assert sensor.poll(0.05) == [] and sensor.audio_t == pytest.approx(0.1)
     sensor.poll(1.0)
     assert sensor.audio_t == pytest.approx(1.0)
+
+
+def test_interrupt_flushes_the_half_heard_utterance():
+    y = session("HHHH")
+
+    class Interrupting(SpeechSensor):
+        def poll(self, t):
+            if t >= 4.0:
+                raise KeyboardInterrupt
+            return super().poll(t)
+
+    sensor = Interrupting("c1", chunks(y), LoudnessStream())
+    from planner.loop import Loop, SimClock
+
+    log = EventLog()
+    summary = Loop(ToyModel(), SimClock(), log, [sensor], LoopConfig()).run()
+    assert summary["interrupted"]
+    late = [e for e in log.of_type("observation") if e.get("acted_on") is False]
+    assert len(late) == 1 and late[0]["start"] == pytest.approx(3.0, abs=0.2)
+    assert summary["children"]["c1"]["utterances"] == 2

@@ -138,9 +138,26 @@ class Loop:
         except KeyboardInterrupt:
             self.interrupted = True
             self.log.emit(self.now, "interrupted")
+            self._close_sensors()
         summary = self.summary()
         self.log.emit(self.now, "summary", **summary)
         return summary
+
+    def _close_sensors(self) -> None:
+        """Log what the sensors still hold (a half-heard utterance), without acting on it."""
+        for sensor in self.sensors:
+            close = getattr(sensor, "close", None)
+            if close is None or sensor.done:
+                continue
+            try:
+                items = close(self.now)
+            except KeyboardInterrupt:
+                return
+            for item in items:
+                if isinstance(item, Observation) and item.key in self.state.fluents:
+                    self.log.emit(item.t, "observation", item.child, fluent=item.fluent,
+                                  value=item.value, confidence=item.confidence,
+                                  acted_on=False, **dict(item.detail))
 
     def summary(self) -> dict:
         children = {}
