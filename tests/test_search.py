@@ -194,3 +194,14 @@ def test_unexpected_state_is_regrounded():
     p = plan(task, state=state, time_limit=5)
     assert p.steps[0].name == "pickup" and p.steps[0].args == ("kenny", "t1", "home")
     assert p.steps[0].time == pytest.approx(5.0)
+
+
+def test_overdue_running_action_ends_now():
+    # replanning at 25 s while a 20 s comfort started at 0 has not been closed yet
+    task = _task()
+    state = State(25.0, frozenset({("robot_at", "kenny", "w1"), ("free", "kenny"), ("box_at", "boxw"),
+                                   ("toy_at", "t1", "w1")}),
+                  {("pleasure", "c1"): 0.25, ("pleasure", "c2"): -0.2},
+                  (Running("comfort", ("c2",), 0.0, 20.0),))
+    p = plan(task, state=state, time_limit=5)
+    assert p.steps and all(s.time >= 25.0 for s in p.steps)

@@ -426,8 +426,9 @@ def _root(task: Task, state: State | None) -> tuple[Node, list[Happening]]:
     running, fixed, recent = [], [], []
     for r in state.running:
         a = task.action_index[(r.name, tuple(r.args))]
-        running.append((r.start + r.duration, a.index, r.duration, r.start))
-        fixed.append(Happening("end", a.index, r.start + r.duration, r.duration, fixed=True))
+        end = max(r.start + r.duration, state.time)  # overdue: it ends now at the earliest
+        running.append((end, a.index, end - r.start, r.start))
+        fixed.append(Happening("end", a.index, end, end - r.start, fixed=True))
         if state.time - r.start < EPSILON:
             recent.append((r.start, a.index, "start"))
     return Node(atoms, values, tuple(sorted(running)), state.time, tuple(recent), None, None), fixed
