@@ -127,6 +127,11 @@ class RelaxedPlanHeuristic:
             dlo, dhi = max(b[0], 0.001), b[1]
             self.fixed_eff.append(tuple((op, f, *interval(e, (), (), dlo, dhi)) for op, f, e in effs))
 
+        self.need0 = [len(p) for p in self.pre]
+        # shortest duration of actions with constant bounds (the fast path of the exploration)
+        self.dmin = [max(b[0], 0.001) if b is not None and b[0] <= b[1] and not self.num_eff[i] else None
+                     for i, b in enumerate(self.dur_const)]
+
     def _duration(self, i, values):
         b = self.dur_const[i]
         if b is None:
@@ -148,7 +153,7 @@ class RelaxedPlanHeuristic:
         sup = [-1] * self.n_facts
         reps = {}
         atime = [INF] * len(self.pre)
-        need = [len(p) for p in self.pre]
+        need = list(self.need0)
         lo, hi = list(values), list(values)
         heap: list = []
         for p in atoms:
@@ -218,6 +223,7 @@ class RelaxedPlanHeuristic:
             fire(i, 0.0)
         goal = self.goal
         goal_set = set(goal)
+        users, dmin, start_add, end_add, push = self.users, self.dmin, self.start_add, self.end_add, heapq.heappush
         rounds = 1
         while True:
             left = {g for g in goal_set if ftime[g] > 0.0}
@@ -229,10 +235,25 @@ class RelaxedPlanHeuristic:
                     left.discard(p)
                     if not left:  # popped in time order: every goal time is now final
                         break
-                for i in self.users[p]:
+                for i in users[p]:
                     need[i] -= 1
                     if need[i] == 0:
-                        fire(i, t)
+                        d0 = dmin[i]
+                        if d0 is None:
+                            fire(i, t)
+                            continue
+                        atime[i] = t
+                        for q in start_add[i]:
+                            if t < ftime[q]:
+                                ftime[q] = t
+                                sup[q] = i
+                                push(heap, (t, q))
+                        te = t + d0
+                        for q in end_add[i]:
+                            if te < ftime[q]:
+                                ftime[q] = te
+                                sup[q] = i
+                                push(heap, (te, q))
             if all(ftime[g] < INF for g in goal) or not pending_num or rounds >= MAX_REPEATS:
                 break
             rounds += 1
