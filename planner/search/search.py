@@ -5,10 +5,11 @@ fixed end times, and the current time. Successors either start an applicable act
 now (with one of a few candidate durations when the duration is free) or let time
 advance to the next pending end. Every happening is checked when it is made: its
 conditions, the invariants of everything running, and EPSILON separation from
-interfering happenings. The first plan comes from greedy best-first search
-(lazy, with preferred operators from the relaxed plan); then, until the time
-limit, weighted A* runs with falling weights, each bounded by the best makespan.
-Plans are compressed to earliest start times before they are compared.
+interfering happenings. The first plan comes from enforced hill-climbing on the
+relaxed-plan heuristic (helpful actions first), falling back to greedy best-first
+search with a preferred-operator queue; then, until the time limit, greedy
+searches bounded by the last plan's end find plans that end earlier. Plans are
+compressed to earliest start times before they are compared.
 """
 
 from __future__ import annotations
@@ -92,7 +93,6 @@ class Searcher:
             for f in fl:
                 self.other_conds.setdefault(f, []).append(cond)
         self.expanded = self.generated = self.evaluated = 0
-        self.use_lookahead = False  # measured: no gain on driverlog; kept for experiments
 
     # ------------------------------------------------------------ successors
     def applicable(self, node: Node):
@@ -215,7 +215,7 @@ class Searcher:
         """Enforced hill-climbing (FF): breadth-first from the current node to a better h.
 
         Helpful successors (relaxed-plan starts, ends) first, all successors if that fails.
-        Fast on the IPC domains; incomplete, so callers fall back to gbfs.
+        Fast on the IPC domains; on a wide plateau it hands over to ``eager`` from there.
         """
         node, h = root, self.evaluate(root)
         if h[0] == INF:
@@ -264,93 +264,10 @@ class Searcher:
             frontier = nxt
         return None
 
-    def gbfs(self, root: Node, deadline: float, bound: float = INF, weight: float | None = None):
-        """Lazy best-first search with a preferred-operator queue.
-
-        weight None: greedy on h_FF. Otherwise f = time + weight * h_time (bounded by ``bound``).
-        Returns (goal node or None, exhausted flag).
-        """
-        counter = itertools.count()
-        queues: tuple[list, list] = ([], [])
-        closed: dict = {}
-        h0 = self.evaluate(root)
-        if h0[0] == INF:
-            return None, True
-        best_h = h0[0]
-        boost = 0
-
-        def push(node, h, preferred, running_needed):
-            for op in self.successors(node):
-                pref = (op[0] == "end" and (running_needed or not preferred)) or \
-                       (op[0] == "start" and op[1] in preferred)
-                if weight is None:
-                    key = (h[0], 0 if pref else 1, -next(counter))
-                else:
-                    key = (node.time + weight * h[1], h[0], next(counter))
-                entry = (key, node, op)
-                heapq.heappush(queues[1], entry)
-                if pref:
-                    heapq.heappush(queues[0], entry)
-                self.generated += 1
-
-        if self.is_goal(root):
-            return root, False
-        push(root, h0, set(h0[2]), h0[3])
-        closed[root.key()] = root.time
-        turn = 0
-        while queues[0] or queues[1]:
-            if (self.expanded & 255) == 0 and _time.monotonic() > deadline:
-                return None, False
-            turn += 1
-            use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
-            if not queues[use]:
-                use = 1 - use
-            boost = max(0, boost - 1)
-            _, parent, op = heapq.heappop(queues[use])
-            node = self.apply(parent, op)
-            if node is None:
-                continue
-            k = node.key()
-            if closed.get(k, INF) <= node.time + TOLERANCE:
-                continue
-            closed[k] = node.time
-            self.expanded += 1
-            if self.is_goal(node):
-                return node, False
-            h = self.evaluate(node)
-            if h[0] == INF or node.time + h[1] >= bound - TOLERANCE:
-                continue
-            if h[0] < best_h:
-                best_h, boost = h[0], 1000
-            push(node, h, set(h[2]), h[3])
-        return None, True
-
-
-    def lookahead(self, node: Node, relaxed_plan: list[int]) -> Node | None:
-        """YAHSP-style: run the relaxed plan's actions as far as they apply, letting time pass."""
-        todo, cur = list(relaxed_plan), node
-        for _ in range(4 * len(todo) + 8):
-            nxt = None
-            for i in todo:
-                a = self.task.actions[i]
-                c = a.start.condition
-                if c.pos <= cur.atoms and not (c.neg & cur.atoms):
-                    ds = self.durations(a, cur.values)
-                    nxt = self.apply(cur, ("start", i, ds[len(ds) // 2])) if ds else None
-                    if nxt is not None:
-                        todo.remove(i)
-                        break
-            if nxt is None and cur.running:
-                nxt = self.apply(cur, ("end",))
-            if nxt is None:
-                break
-            cur = nxt
-        return cur if cur is not node else None
-
-    def eager(self, root: Node, deadline: float, bound: float = INF, weight: float | None = None):
+    def eager(self, root: Node, deadline: float, bound: float = INF):
         """Eager best-first search (children ranked by their own h), preferred-operator queue.
 
-        weight None: greedy on h_FF; else f = time + weight * h_time, pruned at ``bound``.
+        Ranked by h_FF, then the critical-path time estimate; pruned where time + estimate >= bound.
         Returns (goal node or None, exhausted flag).
         """
         counter = itertools.count()
@@ -363,9 +280,7 @@ class Searcher:
         closed = {root.key(): root.time}
 
         def key(node, h):
-            if weight is None:
-                return (h[0], h[1], next(counter))
-            return (node.time + weight * h[1], h[0], next(counter))
+            return (h[0], h[1], next(counter))
 
         heapq.heappush(queues[1], (key(root, h0), root, h0))
         best_h, boost, turn = h0[0], 0, 0
@@ -380,17 +295,6 @@ class Searcher:
             _, node, h = heapq.heappop(queues[use])
             self.expanded += 1
             preferred = set(h[2])
-            if self.use_lookahead and weight is None:
-                far = self.lookahead(node, h[4])
-                if far is not None and closed.get(far.key(), INF) > far.time + TOLERANCE:
-                    closed[far.key()] = far.time
-                    if self.is_goal(far) and far.time < bound - TOLERANCE:
-                        return far, False
-                    hf = self.evaluate(far)
-                    if hf[0] < h[0] and far.time + hf[1] < bound - TOLERANCE:
-                        entry = (key(far, hf), far, hf)
-                        heapq.heappush(queues[1], entry)
-                        heapq.heappush(queues[0], entry)
             for op in self.successors(node):
                 child = self.apply(node, op)
                 self.generated += 1
