@@ -1,0 +1,163 @@
+"""Fit the shipped VAD GMMs: corpora + synthetic noise -> ser/assets/vad_gmm.npz.
+
+    python recipes/vad/train_vad.py [--config recipes/vad/config.yaml] [--out PATH]
+
+Steps: build noisy single-speaker sessions from the training speakers
+(``config.yaml``; the benchmark's and the dev speakers are left out), label
+frames from the clean signal (``bench/vad_testset.py``), extract
+``ser.vad`` features, fit one full-covariance GMM on speech frames and one
+on non-speech frames (scikit-learn), then choose the LLR smoothing context
+and threshold that maximise mean frame F1 on the dev speaker's noisy
+sessions.  The .npz holds only arrays (no pickle).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from bench import vad_testset as vt  # noqa: E402
+from ser import vad  # noqa: E402
+
+
+def make_noise(kind: str, n: int, rng: np.random.Generator, babble_files: list[Path]):
+    if kind == "babble":
+        return vt.babble(n, rng, babble_files, talkers=int(rng.integers(3, 8)))
+    if kind == "motor":
+        return vt.motor(n, rng) + 0.3 * vt.fan(n, rng) * (rng.random() < 0.5)
+    return {"white": vt.white, "pink": vt.pink, "brown": vt.brown, "fan": vt.fan}[kind](n, rng)
+
+
+def speaker_pool(cfg: dict, root: Path) -> list[list[Path]]:
+    pool = [vt.ravdess_files(root, a) for a in cfg["ravdess_actors"]]
+    pool += [vt.emodb_files(root, [s]) for s in cfg["emodb_speakers"]]
+    pool += [vt.emovo_files(root, s) for s in cfg["emovo_speakers"]]
+    return [p for p in pool if p]
+
+
+def training_frames(cfg: dict, root: Path, rng: np.random.Generator):
+    pool = speaker_pool(cfg, root)
+    kinds = list(cfg["noises"])
+    weights = np.array([cfg["noises"][k] for k in kinds], float)
+    feats, labels = [], []
+    for i in range(cfg["sessions"]):
+        s = int(rng.integers(len(pool)))
+        files = [pool[s][j] for j in rng.choice(len(pool[s]), min(cfg["files_per_session"],
+                                                                   len(pool[s])), replace=False)]
+        sess = vt.build_session(files, rng, tuple(cfg["gap_seconds"]), lead=rng.uniform(0.5, 2))
+        kind = kinds[rng.choice(len(kinds), p=weights / weights.sum())]
+        if kind == "none":
+            y = sess.y
+        else:
+            others = [f for j, p in enumerate(pool) if j != s for f in p]
+            z = make_noise(kind, len(sess.y), rng, others)
+            y = vt.mix(sess, z, rng.uniform(*cfg["snr_db"]))
+        y = (y * 10 ** (rng.uniform(*cfg["gain_db"]) / 20)).astype(np.float32)
+        f = vad.features(y)
+        feats.append(f)
+        labels.append(sess.labels[:len(f)])
+        print(f"  session {i + 1}/{cfg['sessions']}: {kind:7s} {len(y) / 16000:5.1f} s, "
+              f"speech {sess.labels.mean():.2f}", flush=True)
+    return np.concatenate(feats), np.concatenate(labels)
+
+
+def fit_gmm(x: np.ndarray, k: int, seed: int):
+    from sklearn.mixture import GaussianMixture
+
+    g = GaussianMixture(k, covariance_type="full", reg_covar=1e-3, max_iter=200,
+                        n_init=1, random_state=seed, init_params="k-means++")
+    g.fit(x)
+    return vad._GMM(g.weights_, g.means_, g.precisions_cholesky_), g.converged_
+
+
+def f1(pred: np.ndarray, truth: np.ndarray) -> float:
+    tp = np.sum(pred & truth)
+    fp, fn = np.sum(pred & ~truth), np.sum(~pred & truth)
+    return 2 * tp / max(1, 2 * tp + fp + fn)
+
+
+def dev_sets(cfg: dict, root: Path, rng: np.random.Generator):
+    files = vt.ravdess_files(root, vt.DEV_SPEAKER)
+    sess = vt.build_session(files, rng)
+    bab = [f for a in cfg["ravdess_actors"][:5] for f in vt.ravdess_files(root, a)]
+    out = []
+    for kind, snr in cfg["dev_conditions"]:
+        y = sess.y if kind == "none" else vt.mix(sess, make_noise(kind, len(sess.y), rng, bab), snr)
+        out.append((f"{kind} {snr}", y, sess.labels))
+    return out
+
+
+def tune(model: vad.GMMVad, devs, cfg: dict) -> tuple[int, int, float, float, float]:
+    """Context and the two thresholds (noisy, clean) with the best mean dev frame F1
+    (the clean session counted twice)."""
+    scored = []
+    for name, y, lab in devs:
+        feats = vad.features(y)
+        scored.append((name, model.llr_features(feats), feats, lab[:len(feats)]))
+    weights = [2.0 if name.startswith("none") else 1.0 for name, *_ in scored]
+    best = (-1.0, 0, 0, 0.0, 0.0, [])
+    for a, b in cfg["contexts"]:
+        for t0 in cfg["thresholds"]:
+            for t1 in cfg["thresholds"]:
+                m = vad.GMMVad(model.speech, model.noise, model.mean, model.scale, t0, a, b, t1)
+                scores = [f1(m.decide_scores(llr, m.thresholds(feats)), lab)
+                          for _, llr, feats, lab in scored]
+                score = float(np.average(scores, weights=weights))
+                if score > best[0]:
+                    best = (score, a, b, t0, t1, scores)
+        print(f"  context ({a},{b}): best so far mean F1 {best[0]:.4f} at ({best[1]},{best[2]}) "
+              f"thresholds {best[3]} / {best[4]} (noisy / clean)", flush=True)
+    for (name, *_), sc in zip(scored, best[5]):
+        print(f"    dev {name:12s} frame F1 {sc:.3f}")
+    return best[1], best[2], best[3], best[4], best[0]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default=str(Path(__file__).with_name("config.yaml")))
+    ap.add_argument("--out", default=str(vad.DEFAULT_MODEL))
+    ap.add_argument("--sessions", type=int, help="override the number of sessions")
+    args = ap.parse_args(argv)
+    with open(args.config) as fh:
+        cfg = yaml.safe_load(fh)
+    if args.sessions:
+        cfg["sessions"] = args.sessions
+    root = vt.data_root()
+    rng = np.random.default_rng(cfg["seed"])
+    t0 = time.time()
+    x, lab = training_frames(cfg, root, rng)
+    print(f"frames: {len(x)} ({lab.mean():.2f} speech) in {time.time() - t0:.0f} s", flush=True)
+    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    z = (x - mean) / scale
+    cap = cfg["max_frames_per_class"]
+    fitted = {}
+    for name, mask in (("speech", lab), ("noise", ~lab)):
+        idx = np.flatnonzero(mask)
+        if len(idx) > cap:
+            idx = rng.choice(idx, cap, replace=False)
+        t1 = time.time()
+        fitted[name], ok = fit_gmm(z[idx], cfg["components"], cfg["seed"])
+        print(f"{name} GMM: {len(idx)} frames, converged={ok}, {time.time() - t1:.0f} s",
+              flush=True)
+    model = vad.GMMVad(fitted["speech"], fitted["noise"], mean, scale)
+    devs = dev_sets(cfg, root, np.random.default_rng(cfg["seed"] + 1))
+    a, b, thr, thr_clean, score = tune(model, devs, cfg)
+    model = vad.GMMVad(model.speech, model.noise, mean, scale, thr, a, b, thr_clean)
+    model.save(args.out, dev_mean_f1=np.float64(score),
+               held_out_ravdess_actors=np.array(vt.HELD_OUT, dtype=np.int64))
+    print(f"wrote {args.out}: context ({a},{b}), thresholds {thr} / {thr_clean}, "
+          f"dev mean frame F1 {score:.4f}, "
+          f"{time.time() - t0:.0f} s in all")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
