@@ -18,6 +18,7 @@ model's input that training also uses.
 from __future__ import annotations
 
 import json
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -99,7 +100,7 @@ class ArousalModel:
                 arrays = {k: z[k] for k in z.files}
         except FileNotFoundError:
             raise InputError(path, "model file not found") from None
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, zipfile.BadZipFile) as exc:
             raise InputError(path, f"not a readable .npz model ({exc})") from None
         if "format" not in arrays or str(arrays["format"]) != FORMAT:
             raise InputError(path, f"not a {FORMAT} model")
