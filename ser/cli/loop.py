@@ -9,12 +9,20 @@ Exit status: 0 task completed, 1 not completed, 2 bad input, 130 interrupted.
 
 from __future__ import annotations
 
-import argparse
-import signal
-import sys
-from pathlib import Path
+import os
 
-from ser.errors import EXIT_INTERRUPTED, InputError, cli_guard
+# The loop's numpy work is many small products per tick; a BLAS thread pool only spins on
+# them (measured: 19 s instead of 2.4 s of CPU for the demo). Set before numpy loads;
+# the user's own settings win.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from ser.errors import EXIT_INTERRUPTED, InputError, cli_guard  # noqa: E402
 
 COMMAND = "ser-loop"
 EXAMPLES = Path(__file__).resolve().parent.parent / "assets" / "examples"
