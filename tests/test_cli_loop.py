@@ -23,6 +23,15 @@ from ser.hookup import default_files
 REPO = Path(__file__).resolve().parent.parent
 
 
+@pytest.fixture(scope="module", autouse=True)
+def one_blas_thread():
+    """What the ser-loop command sets for itself (numpy is already loaded under pytest)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        yield
+
+
 def run_cli(args, capsys):
     code = main(args)
     out = capsys.readouterr()
@@ -174,4 +183,8 @@ def test_sigterm_and_ctrl_c_print_the_summary_and_keep_the_log(tmp_path, signum)
     assert "task not completed (interrupted)" in out
     lines = path.read_text().splitlines()
     events = [json.loads(line) for line in lines]  # every line is whole
-    assert [e["type"] for e in events][-2:] == ["interrupted", "summary"]
+    kinds = [e["type"] for e in events]
+    assert kinds[-1] == "summary" and "interrupted" in kinds
+    # after the interruption only the half-heard utterances (not acted on) and the summary
+    after = events[kinds.index("interrupted") + 1:-1]
+    assert all(e["type"] == "observation" and e["acted_on"] is False for e in after)
