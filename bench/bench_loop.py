@@ -78,7 +78,7 @@ def bench_audio(time_limit: float, chunk: float) -> dict:
                                 config=LoopConfig(tick=chunk))
     cpu = time.process_time() - cpu0
     wall = time.perf_counter() - wall0
-    planner = sum(result.loop.compute)
+    planner = sum(result.loop.compute_cpu)
     cpu_lat = [x * 1000 for x in result.loop.latencies_cpu]
     return {"latency_cpu_p95_ms": percentile(cpu_lat, 95),
             "latency_cpu_max_ms": max(cpu_lat) if cpu_lat else float("nan"),
@@ -135,7 +135,7 @@ def main() -> int:
         rows.append(("  per second of one stream's audio", f"{100 * a['cpu_per_stream_audio_s']:.2f} %",
                      "", ""))
         rows.append(("  session", f"{a['audio_s']:.1f} s audio, {a['cpu_s']:.2f} s CPU "
-                     f"(planner {a['planner_s']:.2f} s, {a['replans']} replans), "
+                     f"(planner {a['planner_s']:.2f} s CPU, {a['replans']} replans), "
                      f"completed={a['completed']}", "", ""))
         good = a["latency_cpu_p95_ms"] <= LATENCY_GOAL_MS
         ok &= good

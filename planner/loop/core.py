@@ -73,6 +73,7 @@ class Loop:
         self.latencies: list[float] = []   # wall seconds, trigger -> new plan dispatched
         self.latencies_cpu: list[float] = []  # the same in CPU seconds of this process
         self.compute: list[float] = []     # wall seconds inside the planner
+        self.compute_cpu: list[float] = []  # the same in CPU seconds
         self.completed_at: float | None = None
         self.interrupted = False
         self.dispatched = 0
@@ -347,6 +348,7 @@ class Loop:
             return
         result = self.replanner.replan(self.state, running, self.goal, t)
         self.compute.append(result.compute_s)
+        self.compute_cpu.append(self.replanner.last_cpu)
         steps = result.steps
         # on a wall clock the world went on while the planner thought: start the plan that
         # much later (the planner's own time only; a loop running behind its clock is

@@ -35,19 +35,23 @@ class Replanner:
         self.retry = retry
         self.max_backoff = max_backoff
         self.failures_in_a_row = 0
+        self.last_cpu = 0.0  # CPU seconds of the last call (wall time is in the result)
 
     def replan(self, state: WorldState, running: Sequence[Step], goal: object,
                now: float) -> ReplanResult:
-        started = time.perf_counter()
+        started, cpu0 = time.perf_counter(), time.process_time()
+        self.last_cpu = 0.0
         try:
             steps = self.model.plan(state.copy(), list(running), goal, now)
             if not steps and not self.model.goal_reached(state, goal) and not running:
                 raise NoPlan("empty", "the planner returned no steps")
             steps = [s if s.start >= now else s.shifted(now - s.start) for s in steps]
             self.failures_in_a_row = 0
+            self.last_cpu = time.process_time() - cpu0
             return ReplanResult("plan", steps, time.perf_counter() - started)
         except NoPlan as exc:
             reason = exc.reason
+            self.last_cpu = time.process_time() - cpu0
         # wait longer after each failure in a row (retry, 2x, 4x, ... up to max_backoff x)
         wait = self.retry * min(self.max_backoff, 2 ** self.failures_in_a_row)
         self.failures_in_a_row += 1
