@@ -139,6 +139,7 @@ def _sigterm(signum, frame):
 @cli_guard(COMMAND)
 def main(argv: list[str] | None = None) -> int:
     args = _parse_args(argv)
+    from planner.ground import GroundingError
     from planner.loop import EventLog, LoopConfig
     from planner.pddl import PDDLError
     from ser import hookup
@@ -155,8 +156,11 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError(path, f"no such file (microphone of {child})")
     try:
         model = hookup.build_model(domain, problem, time_limit=args.time_limit)
-    except PDDLError as exc:
-        raise InputError(domain if str(domain) in str(exc) else problem, str(exc)) from None
+    except PDDLError as exc:  # its message starts with file:line:col
+        where, sep, what = str(exc).partition(": ")
+        raise InputError(where, what) if sep else InputError(problem, str(exc)) from None
+    except GroundingError as exc:
+        raise InputError(problem, f"cannot be grounded: {exc}") from None
     log = EventLog(args.log, timing=args.timing)
     if not args.quiet:
         log.subscribe(_narrate)
