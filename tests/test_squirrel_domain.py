@@ -155,3 +155,27 @@ def test_the_papers_own_plan_fails_where_the_readme_says(paper):
     fixed = validate(*paper, PAPER_FIGURE_PLAN.replace("accomodate", "accommodate"))
     assert fixed.kind == "condition" and fixed.time == pytest.approx(270.008)
     assert "(improve-distress c3)" in fixed.failure and "(<= (pleasure c3) 0.4)" in fixed.failure
+
+
+@pytest.mark.parametrize("fraction", [0.3, 0.6])
+def test_replanning_mid_execution_validates_as_a_whole(paper, fraction):
+    """Execute the prefix, observe c1's arousal low, replan: prefix + new plan must be valid."""
+    from planner.ground import ground
+    from planner.plan import Plan
+    from planner.search import plan
+    from planner.state import State
+
+    task = ground(*paper)
+    first = plan(task, time_limit=20)
+    cut = first.makespan * fraction
+    started = [s for s in sorted(first.steps, key=lambda s: s.time) if s.time <= cut]
+    state = State.initial(task)
+    for s in started:
+        state = state.advance(task, s.time).start(task, s.name, s.args, s.duration, s.time)
+    state = state.advance(task, cut).set_fluent(("arousal", "c1"), -0.3)
+    rest = plan(task, state=state, time_limit=20)
+    assert all(s.time >= cut - 1e-9 for s in rest.steps)
+    whole = Plan(started + list(rest.steps))
+    result = validate(*paper, whole, observations=[(cut, ("arousal", "c1"), -0.3)])
+    assert result.valid, f"{result.failure}\n{whole.to_ipc()}"
+    assert result.values[("arousal", "c1")] >= -1e-4  # a task action started after the repair
