@@ -182,6 +182,8 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
         dp.write_text(dt)
         pp.write_text(pt)
         domain, problem = _load(dp, pp)
+        witness = validate(domain, problem, gen.witness_plan(gen.instance(toys, children, boxes, seed, unsolvable)))
+        baseline = f"witness plan {witness.makespan:.0f} s" if witness.valid else "no witness"
         t0 = time.perf_counter()
         try:
             p = plan(ground(domain, problem), time_limit=limit)
@@ -192,12 +194,12 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
             continue
         except NoPlanError as exc:
             _add(rows, Row("generated", name, type(exc).__name__.lower(), time.perf_counter() - t0,
-                            None, f"<= {limit:g} s", False))
+                            None, f"<= {limit:g} s", False, baseline))
             continue
         s = time.perf_counter() - t0
         ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
         _add(rows, Row("generated", name, "valid" if ok else "INVALID", s, p.makespan,
-                        f"<= {limit:g} s", ok and s <= limit and not unsolvable, note))
+                        f"<= {limit:g} s", ok and s <= limit and not unsolvable, note or baseline))
     return rows
 
 
