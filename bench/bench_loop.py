@@ -83,6 +83,7 @@ def bench_audio(time_limit: float, chunk: float) -> dict:
     return {"latency_cpu_p95_ms": percentile(cpu_lat, 95),
             "latency_cpu_max_ms": max(cpu_lat) if cpu_lat else float("nan"),
             "latency_wall_p95_ms": percentile([x * 1000 for x in result.loop.latencies], 95),"audio_s": seconds, "cpu_s": cpu, "wall_s": wall, "planner_s": planner,
+            "sensors_s": result.loop.sensor_cpu,
             "replans": result.summary["replan_count"],
             "completed": result.summary["completed"],
             "cpu_per_audio_s": cpu / seconds,
@@ -134,6 +135,9 @@ def main() -> int:
                      "ok" if good else "MISSED"))
         rows.append(("  per second of one stream's audio", f"{100 * a['cpu_per_stream_audio_s']:.2f} %",
                      "", ""))
+        own = a["cpu_s"] - a["planner_s"] - a["sensors_s"]
+        rows.append(("  split: recognisers / planner / loop itself",
+                     f"{a['sensors_s']:.2f} / {a['planner_s']:.2f} / {own:.2f} s CPU", "", ""))
         rows.append(("  session", f"{a['audio_s']:.1f} s audio, {a['cpu_s']:.2f} s CPU "
                      f"(planner {a['planner_s']:.2f} s CPU, {a['replans']} replans), "
                      f"completed={a['completed']}", "", ""))

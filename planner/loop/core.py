@@ -74,6 +74,7 @@ class Loop:
         self.latencies_cpu: list[float] = []  # the same in CPU seconds of this process
         self.compute: list[float] = []     # wall seconds inside the planner
         self.compute_cpu: list[float] = []  # the same in CPU seconds
+        self.sensor_cpu = 0.0              # CPU seconds inside the sensors (e.g. recognisers)
         self.completed_at: float | None = None
         self.interrupted = False
         self.dispatched = 0
@@ -227,7 +228,10 @@ class Loop:
             for sensor in self.sensors:
                 if sensor.done:
                     continue
-                for item in sensor.poll(t):
+                cpu0 = time.process_time()
+                items = sensor.poll(t)
+                self.sensor_cpu += time.process_time() - cpu0
+                for item in items:
                     self._sensor_item(item)
         self._decay(t)
         self._settle(t)
