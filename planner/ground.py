@@ -8,6 +8,7 @@ pass then drops actions that can never start from the initial state.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from itertools import product
 
@@ -37,6 +38,9 @@ class _Grounder:
         atoms = problem.init_atoms if init_atoms is None else init_atoms
         self.init_set = {(a.predicate, *a.args) for a in atoms}
         self.init_values = {(f.name, *f.args): v for f, v in problem.init_fluents.items()}
+        self._memo: dict = {}
+        self.reach: set[tuple[str, ...]] | None = None
+        self._vars: dict[int, tuple[str, ...]] = {}
         self.atom_ids: dict[tuple[str, ...], int] = {}
         self.fluent_ids: dict[tuple[str, ...], int] = {}
 
@@ -93,8 +97,44 @@ class _Grounder:
             return (e.op, left, right)
         raise GroundingError(f"unsupported expression {e}")
 
-    # conditions: fill parts[when] = [pos, neg, num]; return False if statically false
+    # memoised by (node, values of its variables): many bindings share most of an action
+    def _free(self, node) -> tuple[str, ...]:
+        v = self._vars.get(id(node))
+        if v is None:
+            found: set[str] = set()
+
+            def walk(x):
+                if isinstance(x, str):
+                    if x.startswith("?"):
+                        found.add(x)
+                elif isinstance(x, tuple):
+                    for y in x:
+                        walk(y)
+                elif dataclasses.is_dataclass(x):
+                    for f in dataclasses.fields(x):
+                        walk(getattr(x, f.name))
+
+            walk(node)
+            v = self._vars[id(node)] = tuple(sorted(found))
+        return v
+
     def condition(self, c: ast.Condition, b, parts, when: str, positive: bool = True) -> bool:
+        """Fill parts[when] = (pos, neg, num); False if statically false."""
+        key = ("c", id(c), when, positive, tuple(b.get(v) for v in self._free(c)))
+        hit = self._memo.get(key)
+        if hit is None:
+            fresh: dict = {}
+            ok = self._condition(c, b, fresh, when, positive)
+            hit = self._memo[key] = (ok, {w: tuple(tuple(x) for x in v) for w, v in fresh.items()})
+        ok, got = hit
+        if ok:
+            for w, v in got.items():
+                slot = parts.setdefault(w, ([], [], []))
+                for i in range(3):
+                    slot[i].extend(v[i])
+        return ok
+
+    def _condition(self, c: ast.Condition, b, parts, when: str, positive: bool = True) -> bool:
         if isinstance(c, ast.And):
             if not positive:
                 raise GroundingError("negated conjunctions are not supported")
@@ -125,9 +165,22 @@ class _Grounder:
             return True
         raise GroundingError(f"unsupported condition {c}")
 
-    # effects: fill effs[when] = [add, del, num, conditional]
     def effects(self, effs, b, out, when: str | None) -> None:
+        """Fill out[when] = (add, del, num, conditional)."""
         for e in effs:
+            key = ("e", id(e), when, tuple(b.get(v) for v in self._free(e)))
+            got = self._memo.get(key)
+            if got is None:
+                fresh: dict = {}
+                self._effect(e, b, fresh, when)
+                got = self._memo[key] = {w: tuple(tuple(x) for x in v) for w, v in fresh.items()}
+            for w, v in got.items():
+                slot = out.setdefault(w, ([], [], [], []))
+                for i in range(4):
+                    slot[i].extend(v[i])
+
+    def _effect(self, effect, b, out, when: str | None) -> None:
+        for e in (effect,):
             if isinstance(e, ast.TimedEffect):
                 self.effects([e.effect], b, out, e.when)
             elif isinstance(e, ast.ForallEffect):
@@ -176,12 +229,59 @@ class _Grounder:
         elif isinstance(cond, ast.Atom) and cond.predicate not in self.fluent_preds:
             yield cond, positive
 
+    def _start_atoms(self, cond, when="start"):
+        if isinstance(cond, ast.And):
+            for p in cond.parts:
+                yield from self._start_atoms(p, when)
+        elif isinstance(cond, ast.Timed):
+            yield from self._start_atoms(cond.condition, cond.when)
+        elif isinstance(cond, ast.Atom) and cond.predicate in self.fluent_preds and when != "end":
+            yield cond
+
+    def adds(self, effects, b):
+        """Atoms an action may add (conditional ones included): for the reachability bound."""
+        for e in effects:
+            if isinstance(e, ast.AtomEffect) and e.positive:
+                yield (e.atom.predicate, *(b.get(x, x) for x in e.atom.args))
+            elif isinstance(e, ast.TimedEffect):
+                yield from self.adds([e.effect], b)
+            elif isinstance(e, ast.WhenEffect):
+                yield from self.adds(e.effects, b)
+            elif isinstance(e, ast.ForallEffect):
+                names = [p.name for p in e.parameters]
+                for combo in product(*[self._objects_of(p.types) for p in e.parameters]):
+                    yield from self.adds(e.effects, b | dict(zip(names, combo)))
+
+    def reachable_atoms(self, budget: int = 40_000) -> set[tuple[str, ...]] | None:
+        """Fixpoint of fluent atoms reachable when only start/over-all atoms are required.
+
+        Gives up (None: no pruning) after ``budget`` enumerated bindings, where plain
+        grounding is cheaper than iterating (deterministic: counts, not seconds).
+        """
+        self.reach = {k for k in self.init_set if k[0] in self.fluent_preds}
+        work = 0
+        while True:
+            new = set(self.reach)
+            for lifted in self.domain.actions:
+                for b in self.bindings(lifted):
+                    work += 1
+                    new.update(self.adds(lifted.effects, b))
+                if work > budget:
+                    self.reach = None
+                    return None
+            if len(new) == len(self.reach):
+                return self.reach
+            self.reach = new
+
     def bindings(self, action):
         cond = action.precondition if isinstance(action, ast.Action) else action.condition
         params = action.parameters
         names = [p.name for p in params]
         checks: list[list] = [[] for _ in params]
-        for atom, positive in self._static_literals(cond):
+        literals = list(self._static_literals(cond))
+        if self.reach is not None:  # positive fluent atoms needed at start or throughout
+            literals += [(a, None) for a in self._start_atoms(cond)]
+        for atom, positive in literals:
             idx = [names.index(x) for x in atom.args if x in names]
             checks[max(idx) if idx else 0].append((atom, positive)) if params else None
         domains = [self._objects_of(p.types) for p in params]
@@ -189,6 +289,8 @@ class _Grounder:
 
         def ok(atom, positive):
             key = tuple(b.get(x, x) for x in atom.args)
+            if positive is None:
+                return (atom.predicate, *key) in self.reach
             if atom.predicate == "=":
                 return (key[0] == key[1]) == positive
             return ((atom.predicate, *key) in self.init_set) == positive
@@ -265,6 +367,7 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
                               dict(init_fluents), problem.goal, problem.metric, problem.source)
     g = _Grounder(domain, problem, init_atoms)
     actions: list[GroundAction] = []
+    g.reachable_atoms()  # bounds the enumeration below to bindings that can ever start
     for lifted in domain.actions:
         for b in g.bindings(lifted):
             ga = g.ground_action(lifted, b, len(actions))
