@@ -273,6 +273,6 @@ def test_planner_plans_for_ipc_instances_validate(pddl_bench_root, name):
     result = validate(domain, problem, found)
     assert result.valid, f"{result.failure}\n{found.to_ipc()}"
     assert result.makespan == pytest.approx(found.makespan, abs=1e-6)
-    # and the same plan one step short is rejected
-    shorter = type(found)(sorted(found.steps, key=lambda s: s.time)[:-1])
-    assert not validate(domain, problem, shorter).valid
+    # and the plan with its steps compressed onto one instant is rejected
+    squashed = type(found)([type(s)(0.0, s.name, s.args, s.duration) for s in found.steps])
+    assert len(found.steps) < 2 or not validate(domain, problem, squashed).valid
