@@ -40,6 +40,7 @@ from planner.loop import (
     Loop,
     LoopConfig,
     Observation,
+    ObservationFile,
     StreamLost,
     make_clock,
 )
@@ -180,16 +181,16 @@ def default_files() -> tuple[Path, Path]:
     return DOMAIN_DIR / "domain.pddl", DOMAIN_DIR / "problem.pddl"
 
 
-def parse_mics(specs: Sequence[str]) -> dict[str, str]:
+def parse_mics(specs: Sequence[str], option: str = "--mic") -> dict[str, str]:
     """``["c1=a.flac", "c2=b.flac"]`` -> ``{"c1": "a.flac", ...}``; names are lower-cased."""
     mics: dict[str, str] = {}
     for spec in specs:
         child, sep, path = spec.partition("=")
         if not sep or not child.strip() or not path.strip():
-            raise InputError(spec, "expected CHILD=FILE for --mic")
+            raise InputError(spec, f"expected CHILD=FILE for {option}")
         child = child.strip().lower()
         if child in mics:
-            raise InputError(spec, f"child {child} has two microphones")
+            raise InputError(spec, f"child {child} is given twice to {option}")
         mics[child] = path.strip()
     return mics
 
@@ -215,10 +216,16 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                 config: LoopConfig | None = None, recognizer=None,
                 source_factory: Callable | None = None,
                 filter_config: FilterConfig | None = None,
-                meta: Mapping[str, object] | None = None) -> SessionResult:
-    """Replay each child's microphone file through the recogniser into the planning loop."""
+                meta: Mapping[str, object] | None = None,
+                observation_files: Mapping[str, str] | None = None) -> SessionResult:
+    """Replay each child's microphone file through the recogniser into the planning loop.
+
+    ``observation_files`` (child -> JSON Lines of observations) adds recorded
+    sensors of any other kind (faces, pose) beside or instead of microphones.
+    """
     state = model.initial_state()
-    for child in mics:
+    observation_files = dict(observation_files or {})
+    for child in [*mics, *observation_files]:
         if ("arousal", child) not in state.fluents:
             known = sorted(k[1] for k in state.fluents if k[0] == "arousal")
             raise InputError(child, f"not a child of the problem (children: {', '.join(known)})")
@@ -228,7 +235,14 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
             specs.append(FailureSpec.parse(text))
         except ValueError as exc:
             raise InputError("--fail", str(exc)) from None
-    if recognizer is None:
+    others = []
+    for child, path in sorted(observation_files.items()):
+        try:
+            others.append(ObservationFile(child, path))
+        except ValueError as exc:
+            where, _, what = str(exc).partition(": ")
+            raise InputError(where, what) from None
+    if recognizer is None and mics:
         from ser.recognize import Recognizer
 
         recognizer = Recognizer.from_pretrained()
@@ -242,7 +256,7 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
 
     sensors = [SpeechSensor(child, source_factory(path), recognizer.stream(),
                             filter_config=filter_config)
-               for child, path in sorted(mics.items())]
+               for child, path in sorted(mics.items())] + others
     log = log or EventLog()
     loop = Loop(model, make_clock(speed), log, sensors, config, specs, meta=meta)
     summary = loop.run()

@@ -188,3 +188,17 @@ def test_sigterm_and_ctrl_c_print_the_summary_and_keep_the_log(tmp_path, signum)
     # after the interruption only the half-heard utterances (not acted on) and the summary
     after = events[kinds.index("interrupted") + 1:-1]
     assert all(e["type"] == "observation" and e["acted_on"] is False for e in after)
+
+
+def test_another_sensor_feeds_the_same_loop(tmp_path, capsys):
+    face = tmp_path / "face_c1.jsonl"
+    face.write_text("".join(json.dumps({"t": t, "fluent": "arousal", "value": -0.8,
+                                        "confidence": 0.5}) + "\n" for t in (20, 25, 30)))
+    path = tmp_path / "face.jsonl"
+    code, out, _ = run_cli(["--speed", "0", "--observations", f"c1={face}", "--log", str(path)],
+                           capsys)
+    assert code == 0 and "c1 arousal observed -0.80 (confidence 0.50)" in out
+    events = read_events(path)
+    assert sum(e["type"] == "observation" for e in events) == 3
+    later = [e["action"] for e in events if e["type"] == "dispatch" and e["t"] > 20]
+    assert later[0].startswith("(improve-") and later[0].endswith(" c1)")

@@ -362,3 +362,26 @@ def test_paper_model_explains_failed_conditions_and_offers_safe_actions(paper_mo
     assert safe[0].label == "(improve-boredom c1)" and safe[0].start == 5.0
     state.atoms.discard(("not_busy",))
     assert paper_model.safe_steps(state, 5.0) == []
+
+
+def test_observation_file_replays_another_sensor(tmp_path):
+    from planner.loop import ObservationFile
+
+    path = tmp_path / "face_c1.jsonl"
+    path.write_text('{"t": 12.0, "fluent": "arousal", "value": -0.9, "confidence": 0.9}\n\n'
+                    '{"t": 13.0, "child": "c1", "fluent": "arousal", "value": -0.9, '
+                    '"confidence": 0.9, "source": "face"}\n')
+    loop, log, summary = run(ToyModel(), [ObservationFile("c1", str(path))])
+    seen = types(log, "observation")
+    assert [e["t"] for e in seen] == [12.0, 13.0] and seen[1]["source"] == "face"
+    assert any(e["action"] == "(cheer c1)" for e in types(log, "dispatch"))
+    assert types(log, "stream_lost")[0]["why"] == "observation file ended"
+    for text, message in [('{"t": 1, "value": 0.1}', "missing 'fluent'"),
+                          ('{"t": 1, "fluent": "arousal", "value": 0.1, "confidence": 3}',
+                           "confidence must lie"),
+                          ('{"t": 1, "child": "c2", "fluent": "arousal", "value": 0.1}',
+                           "not 'c1'"),
+                          ("[1, 2]", "expected a JSON object"), ("{oops", "")]:
+        path.write_text(text + "\n")
+        with pytest.raises(ValueError, match=f"face_c1.jsonl:1: .*{message}"):
+            ObservationFile("c1", str(path))

@@ -12,11 +12,17 @@ from planner.loop.dispatch import Dispatcher, FailureSpec
 from planner.loop.events import EventLog, read_events
 from planner.loop.model import Model, NoPlan, Step, WorldState
 from planner.loop.monitor import Monitor, Prediction, simulate
-from planner.loop.observations import Observation, Sensor, StreamEnded, StreamLost
+from planner.loop.observations import (
+    Observation,
+    ObservationFile,
+    Sensor,
+    StreamEnded,
+    StreamLost,
+)
 
 __all__ = [
     "Dispatcher", "EventLog", "FailureSpec", "Loop", "LoopConfig", "Model", "Monitor",
-    "NoPlan", "Observation", "Prediction", "Sensor", "SimClock", "Step", "StreamEnded",
+    "NoPlan", "Observation", "ObservationFile", "Prediction", "Sensor", "SimClock", "Step", "StreamEnded",
     "StreamLost", "WallClock", "WorldState", "make_clock", "percentile", "read_events",
     "simulate",
 ]

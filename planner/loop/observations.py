@@ -76,3 +76,53 @@ class Sensor(Protocol):
 
     @property
     def done(self) -> bool: ...
+
+
+class ObservationFile:
+    """A recorded sensor: observations of one child from a JSON Lines file, replayed on time.
+
+    Each line is ``{"t": 12.5, "fluent": "arousal", "value": -0.4, "confidence": 0.3}``
+    (``child`` optional; when present it must match). This is how another sensor, a
+    face or pose tracker, feeds the loop without touching it. Bad lines raise
+    ``ValueError("path:line: ...")`` before the run starts.
+    """
+
+    def __init__(self, child: str, path: str):
+        import json
+
+        self.child = child
+        self.items: list[Observation] = []
+        with open(path, encoding="utf-8") as handle:
+            for number, line in enumerate(handle, 1):
+                if not line.strip():
+                    continue
+                try:
+                    row = json.loads(line)
+                    if not isinstance(row, dict):
+                        raise ValueError("expected a JSON object")
+                    if row.get("child", child) != child:
+                        raise ValueError(f"observation of {row['child']!r}, not {child!r}")
+                    self.items.append(Observation(
+                        float(row["t"]), child, str(row["fluent"]), float(row["value"]),
+                        float(row.get("confidence", 1.0)),
+                        {k: v for k, v in row.items()
+                         if k not in ("t", "child", "fluent", "value", "confidence")}))
+                except (ValueError, KeyError, TypeError) as exc:
+                    what = f"missing {exc}" if isinstance(exc, KeyError) else str(exc)
+                    raise ValueError(f"{path}:{number}: {what}") from None
+        self.items.sort(key=lambda o: o.t)
+        self.end = self.items[-1].t if self.items else 0.0
+        self._t = -1.0
+
+    @property
+    def done(self) -> bool:
+        return self._t >= self.end
+
+    def poll(self, t: float) -> list[SensorItem]:
+        self._t = t
+        out: list[SensorItem] = []
+        while self.items and self.items[0].t <= t + 1e-9:
+            out.append(self.items.pop(0))
+        if self.done:
+            out.append(StreamLost(t, self.child, "observation file ended"))
+        return out

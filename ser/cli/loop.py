@@ -37,6 +37,10 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--problem", help="PDDL problem (default: the paper's problem)")
     parser.add_argument("--mic", action="append", default=[], metavar="CHILD=FILE",
                         help="one child's microphone recording (repeat per child)")
+    parser.add_argument("--observations", action="append", default=[],
+                        metavar="CHILD=FILE.jsonl",
+                        help="recorded observations of another sensor (faces, pose): JSON "
+                             "lines {t, fluent, value, confidence}")
     parser.add_argument("--speed", type=float, default=None, metavar="X",
                         help="1 real time (default), 10 ten times faster, 0 as fast as "
                              "possible (the default with --demo)")
@@ -69,8 +73,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         args.time_limit = 30.0 if args.speed == 0 else 5.0
     if args.speed < 0:
         parser.error("--speed must be 0 or more")
-    if not args.demo and not args.mic:
-        parser.error("give at least one --mic CHILD=FILE, or --demo")
+    if not args.demo and not args.mic and not args.observations:
+        parser.error("give at least one --mic CHILD=FILE (or --observations), or --demo")
     if args.threshold <= 0 or args.time_limit <= 0 or args.max_time <= 0:
         parser.error("--threshold, --time-limit and --max-time must be positive")
     if not 0.01 <= args.chunk <= 5.0:
@@ -84,9 +88,13 @@ def _narrate(event: dict) -> None:
     head = f"[{t:8.2f} s]"
     child = event.get("child", "")
     if kind == "observation":
-        line = (f"{child} utterance {event.get('start', 0):.1f}-{event.get('end', 0):.1f} s: "
-                f"{event.get('label', '?')} (p_high {event.get('p_high', 0):.2f}) -> arousal "
-                f"{event['belief']:+.2f}")
+        if "p_high" in event:
+            line = (f"{child} utterance {event['start']:.1f}-{event['end']:.1f} s: "
+                    f"{event['label']} (p_high {event['p_high']:.2f}) -> {event['fluent']} "
+                    f"{event['belief']:+.2f}")
+        else:
+            line = (f"{child} {event['fluent']} observed {event['value']:+.2f} (confidence "
+                    f"{event['confidence']:.2f}) -> {event['belief']:+.2f}")
         if event.get("predicted") is not None:
             line += f" (plan expected {event['predicted']:+.2f})"
     elif kind == "replan":
@@ -151,9 +159,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.demo:
         for child, name in DEMO_MICS.items():
             mics.setdefault(child, str(EXAMPLES / name))
-    for child, path in mics.items():
+    observations = hookup.parse_mics(args.observations, "--observations")
+    for child, path in [*mics.items(), *observations.items()]:
         if not Path(path).is_file():
-            raise InputError(path, f"no such file (microphone of {child})")
+            raise InputError(path, f"no such file (sensor of {child})")
     try:
         model = hookup.build_model(domain, problem, time_limit=args.time_limit)
     except PDDLError as exc:  # its message starts with file:line:col
@@ -168,6 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = hookup.run_session(
             model, mics, speed=args.speed, log=log, failures=args.fail,
+            observation_files=observations,
             config=LoopConfig(tick=args.chunk, threshold=args.threshold,
                               max_time=args.max_time),
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
