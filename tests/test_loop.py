@@ -385,3 +385,29 @@ def test_observation_file_replays_another_sensor(tmp_path):
         path.write_text(text + "\n")
         with pytest.raises(ValueError, match=f"face_c1.jsonl:1: .*{message}"):
             ObservationFile("c1", str(path))
+
+
+def test_failure_of_an_action_that_starts_after_the_given_time():
+    sensor = ScriptedSensor("c1", [obs(2.0, "c1", -0.9, 1.0)], end=3.0)
+    loop, log, summary = run(ToyModel(), [sensor], failures=["cheer@1"])
+    failed = types(log, "action_failed")
+    # work t1 is aborted at 2 s (its invariant broke), the first cheer starts then and fails
+    assert len(failed) == 1 and failed[0]["action"] == "(cheer c1)" and failed[0]["t"] == 2.0
+    assert types(log, "dispatch")[1]["action"] == "(cheer c1)"
+    assert summary["completed"] and summary["replans"]["action_failed"] == 1
+    assert [e["action"] for e in types(log, "action_end")].count("(cheer c1)") >= 1
+
+
+def test_on_a_wall_clock_a_new_plan_starts_after_the_planner_thought():
+    import time
+
+    class SlowToy(ToyModel):
+        def plan(self, state, running, goal, now):
+            time.sleep(0.1)
+            return super().plan(state, running, goal, now)
+
+    log = EventLog()
+    Loop(SlowToy(work=1.0), WallClock(speed=20.0), log).run()
+    replan = types(log, "replan")[0]
+    first = types(log, "dispatch")[0]
+    assert replan["latency"] >= 2.0 and first["t"] == pytest.approx(replan["latency"], abs=0.5)
