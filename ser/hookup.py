@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+import planner
 from planner.loop import (
     EventLog,
     FailureSpec,
@@ -47,7 +48,7 @@ from planner.loop import (
 from ser.errors import InputError
 
 CHUNK_SECONDS = 0.1
-DOMAIN_DIR = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+DOMAIN_DIR = Path(planner.__file__).resolve().parent / "domains" / "squirrel_emotion"
 #: The paper's social strategies: what the robot may do alone when no plan is found.
 SAFE_ACTIONS = ("maintain-happiness", "improve-boredom", "improve-sadness",
                 "accommodate-sadness", "improve-distress", "accommodate-distress")
