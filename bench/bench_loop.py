@@ -84,6 +84,7 @@ def bench_audio(time_limit: float, chunk: float) -> dict:
             "latency_cpu_max_ms": max(cpu_lat) if cpu_lat else float("nan"),
             "latency_wall_p95_ms": percentile([x * 1000 for x in result.loop.latencies], 95),"audio_s": seconds, "cpu_s": cpu, "wall_s": wall, "planner_s": planner,
             "sensors_s": result.loop.sensor_cpu,
+            "replan_cpu_ms": [round(x * 1000) for x in result.loop.compute_cpu[1:]],
             "replans": result.summary["replan_count"],
             "completed": result.summary["completed"],
             "cpu_per_audio_s": cpu / seconds,
@@ -146,6 +147,8 @@ def main() -> int:
         rows.append(("replan latency p95 in the demo session, CPU time",
                      f"{a['latency_cpu_p95_ms']:.1f} ms (max {a['latency_cpu_max_ms']:.0f})",
                      f"<= {LATENCY_GOAL_MS:.0f} ms", "ok" if good else "MISSED"))
+        rows.append(("  planner CPU per replan in the session (ms)",
+                     " ".join(str(x) for x in a["replan_cpu_ms"]), "", ""))
     lat = bench_latency(args.replans, args.time_limit)
     gate = "p95_ms" if args.wall else "cpu_p95_ms"
     good = lat[gate] <= LATENCY_GOAL_MS
