@@ -128,31 +128,32 @@ def bench_cold_start(path: Path) -> tuple[float, float]:
     return statistics.median(walls), max(rsss)
 
 
+LATENCY_PROBE = r"""
+import json, sys, time
+from ser import audio
+from ser.recognize import Recognizer, StreamRecognizer
+rec = Recognizer.from_pretrained()
+stream = rec.stream()
+timings = []
+original = StreamRecognizer._classify_utterance
+def timed(self, u):
+    t0 = time.process_time()
+    out = original(self, u)
+    timings.append((time.process_time() - t0) / max(1, len(out)))
+    return out
+StreamRecognizer._classify_utterance = timed
+for chunk in audio.FileSource(sys.argv[1], chunk_seconds=0.1):
+    stream.push(chunk)
+stream.flush()
+print(json.dumps(timings))
+"""
+
+
 def bench_latency(path: Path) -> tuple[float, float, int]:
-    """Compute from the segmenter closing an utterance to its result, per utterance."""
-    sys.path.insert(0, str(REPO))
-    from ser import audio
-    from ser.recognize import Recognizer, StreamRecognizer
-
-    rec = Recognizer.from_pretrained()
-    stream = rec.stream()
-    timings: list[float] = []
-    original = StreamRecognizer._classify_utterance
-
-    def timed(self, u):
-        t0 = time.process_time()
-        out = original(self, u)
-        timings.append((time.process_time() - t0) / max(1, len(out)))
-        return out
-
-    StreamRecognizer._classify_utterance = timed
-    try:
-        for chunk in audio.FileSource(path, chunk_seconds=0.1):
-            stream.push(chunk)
-        stream.flush()
-    finally:
-        StreamRecognizer._classify_utterance = original
-    ms = np.array(timings) * 1000
+    """CPU from the segmenter closing an utterance to its result (features + LSTM),
+    per utterance, streaming 100 ms chunks in a one-core, one-thread process."""
+    _, _, out = run_measured(pinned([sys.executable, "-c", LATENCY_PROBE, str(path)]), ONE_THREAD)
+    ms = np.array(json.loads(out)) * 1000
     return float(np.percentile(ms, 95)), float(ms.max()), len(ms)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,6 +19,9 @@ from ser.errors import InputError, cli_guard, report
 
 AUDIO_SUFFIXES = {".wav", ".flac", ".ogg", ".oga", ".aif", ".aiff", ".au", ".w64", ".caf", ".mp3"}
 COMMAND = "ser-infer"
+#: The chain's matrix products are small: one BLAS thread is faster than a spinning pool
+#: (set before numpy is first imported; a user's own setting wins).
+BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def _parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -110,6 +114,8 @@ def _results(paths: list[str], args: argparse.Namespace) -> Iterator[tuple[str, 
 
 @cli_guard(COMMAND)
 def main(argv: list[str] | None = None) -> int:
+    for name in BLAS_THREADS:
+        os.environ.setdefault(name, "1")
     args = _parse_args(argv)
     paths = list(expand_paths(args.paths))
     if args.plot and len(paths) != 1:
