@@ -81,6 +81,7 @@ class RelaxedPlanHeuristic:
             return conds[c]
 
         self.pre, self.start_add, self.end_add, self.num_eff, self.dur_const = [], [], [], [], []
+        self.end_num: list[tuple] = []
         self.users: list[list[int]] = [[] for _ in range(na)]
         for a in task.actions:
             s, inv, e = a.start.condition, a.invariant, a.end.condition
@@ -96,6 +97,8 @@ class RelaxedPlanHeuristic:
             self.start_add.append(tuple(sa))
             self.end_add.append(tuple(ea))
             self.num_eff.append(tuple(ne))
+            self.end_num.append(tuple(a.end.effect.num) + tuple(
+                x for _, eff in a.end.effect.conditional for x in eff.num))
             const = all(x[0] == "c" for _, x in a.duration)
             self.dur_const.append(task.duration_bounds(a, ()) if const else None)
         self.goal = tuple(task.goal.pos) + tuple(cid(c) for c in task.goal.num)
@@ -154,7 +157,15 @@ class RelaxedPlanHeuristic:
         reps = {}
         atime = [INF] * len(self.pre)
         need = list(self.need0)
-        lo, hi = list(values), list(values)
+        # numeric fluents start from the values the running actions will leave behind:
+        # intervals only widen, so harm done by a running action would stay invisible
+        base = list(values)
+        for _, i, d in sorted(running):
+            for op, f, e in self.end_num[i]:
+                v = evaluate(e, base, d)
+                base[f] = {"assign": v, "increase": base[f] + v, "decrease": base[f] - v,
+                           "scale-up": base[f] * v}.get(op, base[f] / v if v else math.nan)
+        lo, hi = list(base), list(base)
         heap: list = []
         for p in atoms:
             ftime[p] = 0.0
@@ -188,8 +199,11 @@ class RelaxedPlanHeuristic:
 
         def widen(i, t, rep):
             dlo, dhi = dur[i]
-            touched = set()
             effs = self.fixed_eff[i] or [(op, f, *interval(e, lo, hi, dlo, dhi)) for op, f, e in self.num_eff[i]]
+            return widen_by(effs, t, i, rep)
+
+        def widen_by(effs, t, i, rep):
+            touched = set()
             for op, f, a, b in effs:
                 if a != a or b != b:
                     continue
@@ -219,6 +233,7 @@ class RelaxedPlanHeuristic:
                 if te < ftime[p]:
                     ftime[p], sup[p] = te, -2 - i
                     heapq.heappush(heap, (te, p))
+
         for i in self.no_pre:
             fire(i, 0.0)
         goal = self.goal

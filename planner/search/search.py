@@ -75,7 +75,7 @@ class Searcher:
             if effs:
                 self.dur_effects[a.index] = effs
         # thresholds of conditions on one fluent (f op target): the values worth reaching exactly
-        self.targets: dict[int, set[float]] = {}
+        self.targets: dict[int, set[tuple[float, bool]]] = {}  # fluent -> (value, strict)
         self.other_conds: dict[int, list] = {}
         probe = [0.0] * len(task.fluents)
         for cond in self.h.conds:
@@ -88,7 +88,7 @@ class Searcher:
                     v.append(evaluate(cond[1], probe))
                 probe[f] = 0.0
                 if v[1] != v[0] and abs((v[2] - v[1]) - (v[1] - v[0])) < 1e-9:
-                    self.targets.setdefault(f, set()).add(-v[0] / (v[1] - v[0]))
+                    self.targets.setdefault(f, set()).add((-v[0] / (v[1] - v[0]), cond[0] in "<>"))
                     continue
             for f in fl:
                 self.other_conds.setdefault(f, []).append(cond)
@@ -130,18 +130,18 @@ class Searcher:
             for cond in self.other_conds.get(f, ()):
                 alpha, beta = linear_in(cond[1], f, values)
                 if beta != 0 and beta == beta:
-                    targets.add(-alpha / beta)
-            for target in targets:
+                    targets.add((-alpha / beta, cond[0] in "<>"))
+            for target, strict in targets:
                 if op == "increase":
                     d = (target - values[f] - e0) / slope
                 elif op == "decrease":
                     d = (values[f] - target - e0) / slope
                 else:
                     d = (target - e0) / slope
-                for x in (math.floor(d * 1000) / 1000, math.ceil(d * 1000 + 1e-6) / 1000 + 0.001):
-                    if lo - TOLERANCE <= x <= hi + TOLERANCE and x > 0:
-                        out.add(round(x, 3))
-        return sorted(out)[:8]
+                x = math.ceil(d * 1000 - 1e-6) / 1000 + (0.001 if strict else 0.0)
+                if lo - TOLERANCE <= x <= hi + TOLERANCE and x > 0:
+                    out.add(round(x, 3))
+        return sorted(out)[:6]
 
     def successors(self, node: Node):
         """Operators: ("start", action, duration) and ("end",).
