@@ -208,9 +208,31 @@ def _summary_line(name, rep):
     return f"{name:<40} UA {100 * rep['ua']:5.1f}  WA {100 * rep['wa']:5.1f}  F1 {100 * rep['f1']:5.1f} {parts}"
 
 
+def table(out_dir: Path) -> str:
+    """Markdown table of every result file in out_dir (UA in %)."""
+    lines = ["| protocol | model | UA | WA | F1 | per corpus UA | folds | epochs | copies |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for f in sorted(out_dir.glob("*.json")):
+        r = json.loads(f.read_text())
+        res = r["result"]
+        if r["protocol"] == "loco":
+            per = ", ".join(f"{c} {100 * res[c]['ua']:.1f}" for c in sorted(res) if c != "mean_ua")
+            wa = np.mean([res[c]["wa"] for c in res if c != "mean_ua"])
+            f1 = np.mean([res[c]["f1"] for c in res if c != "mean_ua"])
+            lines.append(f"| LOCO (mean) | {r['model']} | {100 * res['mean_ua']:.1f} | {100 * wa:.1f} | "
+                         f"{100 * f1:.1f} | {per} | 3 | {r['epochs']} | {r['copies']} |")
+        else:
+            per = ", ".join(f"{c} {100 * v['ua']:.1f}" for c, v in res.get("per_corpus", {}).items())
+            name = f"LOSO {r['corpus']}" if r["protocol"] == "loso" else "aggregate"
+            lines.append(f"| {name} | {r['model']} | {100 * res['ua']:.1f} | {100 * res['wa']:.1f} | "
+                         f"{100 * res['f1']:.1f} | {per} | {res['folds']} | {r['epochs']} | "
+                         f"{r['copies']} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="arousal evaluation protocols")
-    p.add_argument("protocol", choices=("loso", "loco", "aggregate", "all"))
+    p.add_argument("protocol", choices=("loso", "loco", "aggregate", "all", "table"))
     p.add_argument("--corpus", choices=CORPORA, help="for loso (default: each)")
     p.add_argument("--model", choices=("lstm", "svm"), default="lstm")
     p.add_argument("--single-task", action="store_true", help="arousal head only")
@@ -224,6 +246,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
+    if args.protocol == "table":
+        print(table(out_dir))
+        return 0
     jobs = []
     if args.protocol == "all":
         for model_name, single in (("svm", False), ("lstm", False), ("lstm", True)):

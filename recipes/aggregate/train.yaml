@@ -21,16 +21,17 @@ model:
   layers: 2
   dropout: 0.3
   pooling: attention
+  input_stats: true       # heads also see the utterance mean/std of the input (skip path)
 tasks:
   arousal: 1.0
   gender: 0.1
   valence: 0.3
   naturalness: 0.3
 train:
-  epochs: 30
+  epochs: 20
   batch_size: 32
   lr: 0.002
-  patience: 6
+  patience: 4
   seed: 0
   threads: 1
 output: runs/aggregate
