@@ -27,13 +27,15 @@ Design (the recipe, data and measurements are in ``recipes/vad/README.md``):
   scikit-learn by ``recipes/vad/train_vad.py`` on labelled frames of the
   corpora mixed with synthetic noises; the parameters live in
   ``ser/assets/vad_gmm.npz`` (arrays only) and are scored here with numpy.
-* **Decision.** The per-frame log-likelihood ratio is averaged over
-  ``context_past`` past and ``context_future`` future frames and compared
-  with a threshold that moves from ``threshold`` (noisy) to
-  ``threshold_clean`` as the recent peak-over-floor range goes through
-  ``dyn_range`` (per-recording adaptation of the decision).
-  **Look-ahead: ``context_future`` frames + 6 ms** (``lookahead_seconds``;
-  the shipped model: 106 ms at most), after which a frame's decision is final.
+* **Decision.** The per-frame log-likelihood ratio is averaged over a window
+  of past and future frames and compared with a threshold.  Both adapt per
+  recording: as the recent peak-over-floor range goes through ``dyn_range``
+  (noisy -> clean), the window shrinks from ``(context_past,
+  context_future)`` to ``context_clean`` (clean speech has sharp edges, noisy
+  speech needs more evidence) and the threshold moves from ``threshold`` to
+  ``threshold_clean``.  **Look-ahead: ``context_future`` frames + 6 ms**
+  (``lookahead_seconds``; 106 ms for the shipped model), after which a
+  frame's decision is final.
 * **Batch == stream.** :meth:`GMMVad.decide` runs the stream on the whole
   signal.  Every step is row-wise (FFT, reduceat, elementwise), exact
   (running min/max) or a sequential float64 running sum, and the matrix
@@ -325,9 +327,11 @@ class VadStream:
         self._feats = FeatureStream()
         self._hist: np.ndarray | None = None  # context_past decided llrs + the undecided ones
         self._thr = np.zeros(0, dtype=np.float32)  # thresholds of the undecided frames
+        self._r = np.zeros(0, dtype=np.float32)  # and their cleanliness
         self._pending = 0
 
-    def _decide(self, llr: np.ndarray, thr: np.ndarray, final: bool) -> np.ndarray:
+    def _decide(self, llr: np.ndarray, thr: np.ndarray, r: np.ndarray,
+                final: bool) -> np.ndarray:
         """Decide every frame whose ``context_future`` successors are known."""
         a, b = self.vad.context_past, self.vad.context_future
         if self._hist is None:
@@ -336,6 +340,7 @@ class VadStream:
             self._hist = np.repeat(llr[:1], a)  # edge padding before the start
         hist = np.concatenate([self._hist, llr])
         self._thr = np.concatenate([self._thr, thr])
+        self._r = np.concatenate([self._r, r])
         self._pending += len(llr)
         if final:
             ext = np.concatenate([hist, np.repeat(hist[-1:], b)])  # edge padding at the end
@@ -344,11 +349,20 @@ class VadStream:
             ext = hist
             n_dec = max(0, self._pending - b)
         u = len(hist) - self._pending  # first undecided frame; u >= a
+        ac, bc = self.vad.context_clean  # nested inside (-a, b)
         acc = np.zeros(n_dec, dtype=np.float32)
+        acc_clean = np.zeros(n_dec, dtype=np.float32)
         for j in range(-a, b + 1):  # fixed summation order: chunking cannot change it
             acc += ext[u + j:u + j + n_dec]
-        decisions = acc * np.float32(1.0 / (a + b + 1)) > self._thr[:n_dec]
+            if -ac <= j <= bc:
+                acc_clean += ext[u + j:u + j + n_dec]
+        mean = acc * np.float32(1.0 / (a + b + 1))
+        mean_clean = acc_clean * np.float32(1.0 / (ac + bc + 1))
+        # clean recordings are smoothed over the shorter window (sharper edges)
+        smoothed = mean + self._r[:n_dec] * (mean_clean - mean)
+        decisions = smoothed > self._thr[:n_dec]
         self._thr = self._thr[n_dec:]
+        self._r = self._r[n_dec:]
         self._pending -= n_dec
         self._hist = hist[len(hist) - (a + self._pending):]
         return decisions
@@ -369,7 +383,8 @@ class GMMVad:
     def __init__(self, speech: _GMM, noise: _GMM, mean: np.ndarray, scale: np.ndarray,
                  threshold: float = 0.0, context_past: int = 3, context_future: int = 3,
                  threshold_clean: float | None = None,
-                 dyn_range: tuple[float, float] = (8.0, 12.0), source: str = "<memory>"):
+                 dyn_range: tuple[float, float] = (8.0, 12.0),
+                 context_clean: tuple[int, int] | None = None, source: str = "<memory>"):
         self.speech, self.noise = speech, noise
         self.mean, self.scale = mean.astype(np.float64), scale.astype(np.float64)
         self._mean32 = self.mean.astype(np.float32)
@@ -378,6 +393,9 @@ class GMMVad:
         self.threshold_clean = float(threshold if threshold_clean is None else threshold_clean)
         self.dyn_range = (float(dyn_range[0]), float(dyn_range[1]))
         self.context_past, self.context_future = int(context_past), int(context_future)
+        ac, bc = context_clean if context_clean is not None else (context_past, context_future)
+        # the clean smoothing window nests inside the main one
+        self.context_clean = (min(int(ac), self.context_past), min(int(bc), self.context_future))
         self.source = source
 
     @property
@@ -405,10 +423,13 @@ class GMMVad:
                                 z[f"{prefix}_means"].astype(np.float64),
                                 z[f"{prefix}_prec_chol"].astype(np.float64))
 
+                ctx_clean = None
+                if "context_clean" in z.files:
+                    ctx_clean = tuple(int(v) for v in z["context_clean"])
                 return cls(gmm("speech"), gmm("noise"), z["mean"], z["scale"],
                            float(z["threshold"]), int(z["context_past"]),
                            int(z["context_future"]), float(z["threshold_clean"]),
-                           tuple(float(v) for v in z["dyn_range"]), source=p)
+                           tuple(float(v) for v in z["dyn_range"]), ctx_clean, source=p)
             except KeyError as exc:
                 raise InputError(p, f"VAD model lacks {exc}") from None
 
@@ -422,7 +443,8 @@ class GMMVad:
                   "threshold_clean": np.float64(self.threshold_clean),
                   "dyn_range": np.array(self.dyn_range, dtype=np.float64),
                   "context_past": np.int64(self.context_past),
-                  "context_future": np.int64(self.context_future)}
+                  "context_future": np.int64(self.context_future),
+                  "context_clean": np.array(self.context_clean, dtype=np.int64)}
         for prefix, g in (("speech", self.speech), ("noise", self.noise)):
             arrays[f"{prefix}_weights"] = g.weights
             arrays[f"{prefix}_means"] = g.means
@@ -438,16 +460,22 @@ class GMMVad:
         x = (feats - self._mean32) * self._inv_scale32
         return self.speech.loglik(x) - self.noise.loglik(x)
 
+    def cleanliness(self, feats: np.ndarray) -> np.ndarray:
+        """0 (noisy) .. 1 (clean) per frame, from the recent peak-over-floor range."""
+        lo, hi = self.dyn_range
+        r = (feats[:, _DYN] - np.float32(lo)) * np.float32(1.0 / (hi - lo))
+        return np.clip(r, 0.0, 1.0).astype(np.float32)
+
     def thresholds(self, feats: np.ndarray) -> np.ndarray:
         """Per-frame threshold: ``threshold`` in noise, ``threshold_clean`` where the
         recording's recent peak-over-floor range says it is clean (linear between)."""
-        lo, hi = self.dyn_range
-        r = np.clip((feats[:, _DYN] - np.float32(lo)) * np.float32(1.0 / (hi - lo)), 0.0, 1.0)
+        r = self.cleanliness(feats)
         t0, t1 = np.float32(self.threshold), np.float32(self.threshold_clean)
         return (t0 + (t1 - t0) * r).astype(np.float32)
 
-    def scores(self, feats: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.llr_features(feats), self.thresholds(feats)
+    def scores(self, feats: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per-frame LLR, threshold and cleanliness: what the decision needs."""
+        return self.llr_features(feats), self.thresholds(feats), self.cleanliness(feats)
 
     def llr(self, y: np.ndarray) -> np.ndarray:
         return self.llr_features(features(y))
@@ -455,10 +483,11 @@ class GMMVad:
     def stream(self) -> VadStream:
         return VadStream(self)
 
-    def decide_scores(self, llr: np.ndarray, thr: np.ndarray) -> np.ndarray:
-        """Decisions from whole sequences of per-frame LLRs and thresholds (for tuning)."""
+    def decide_scores(self, llr: np.ndarray, thr: np.ndarray, r: np.ndarray) -> np.ndarray:
+        """Decisions from whole sequences of per-frame LLRs, thresholds and cleanliness."""
         s = self.stream()
-        return s._decide(np.asarray(llr, np.float32), np.asarray(thr, np.float32), final=True)
+        return s._decide(np.asarray(llr, np.float32), np.asarray(thr, np.float32),
+                         np.asarray(r, np.float32), final=True)
 
     def decide(self, y: np.ndarray) -> np.ndarray:
         """One bool per 20 ms frame of a whole 16 kHz signal (``ceil(len / 320)``)."""

@@ -95,29 +95,40 @@ def dev_sets(cfg: dict, root: Path, rng: np.random.Generator):
     return out
 
 
-def tune(model: vad.GMMVad, devs, cfg: dict) -> tuple[int, int, float, float, float]:
-    """Context and the two thresholds (noisy, clean) with the best mean dev frame F1
-    (the clean session counted twice)."""
+def tune(model: vad.GMMVad, devs, cfg: dict):
+    """Smoothing contexts and thresholds with the best dev frame F1.
+
+    The noisy pair (context, threshold) maximises the mean F1 over the noisy dev
+    sessions, the clean pair the F1 of the clean one: the cleanliness weight is
+    about 0 and 1 there, so the two choices are separable.
+    """
     scored = []
     for name, y, lab in devs:
         feats = vad.features(y)
-        scored.append((name, model.llr_features(feats), feats, lab[:len(feats)]))
-    weights = [2.0 if name.startswith("none") else 1.0 for name, *_ in scored]
-    best = (-1.0, 0, 0, 0.0, 0.0, [])
-    for a, b in cfg["contexts"]:
-        for t0 in cfg["thresholds"]:
-            for t1 in cfg["thresholds"]:
-                m = vad.GMMVad(model.speech, model.noise, model.mean, model.scale, t0, a, b, t1)
-                scores = [f1(m.decide_scores(llr, m.thresholds(feats)), lab)
-                          for _, llr, feats, lab in scored]
-                score = float(np.average(scores, weights=weights))
-                if score > best[0]:
-                    best = (score, a, b, t0, t1, scores)
-        print(f"  context ({a},{b}): best so far mean F1 {best[0]:.4f} at ({best[1]},{best[2]}) "
-              f"thresholds {best[3]} / {best[4]} (noisy / clean)", flush=True)
-    for (name, *_), sc in zip(scored, best[5]):
+        llr, _, r = model.scores(feats)
+        scored.append((name, llr, r, feats, lab[:len(feats)]))
+
+    def evaluate(ctx, t0, ctx_clean, t1):
+        m = vad.GMMVad(model.speech, model.noise, model.mean, model.scale, t0, *ctx, t1,
+                       model.dyn_range, ctx_clean)
+        return [f1(m.decide_scores(llr, m.thresholds(feats), r), lab)
+                for _, llr, r, feats, lab in scored]
+
+    noisy = [i for i, (name, *_) in enumerate(scored) if not name.startswith("none")]
+    clean = [i for i, (name, *_) in enumerate(scored) if name.startswith("none")]
+    best_noisy = max((float(np.mean([evaluate(c, t, c, 0.0)[i] for i in noisy])), tuple(c), t)
+                     for c in cfg["contexts"] for t in cfg["thresholds"])
+    ctx = best_noisy[1]
+    nested = [c for c in cfg["clean_contexts"] if c[0] <= ctx[0] and c[1] <= ctx[1]]
+    best_clean = max((float(np.mean([evaluate(ctx, best_noisy[2], tuple(c), t)[i]
+                                     for i in clean])), tuple(c), t)
+                     for c in nested for t in cfg["thresholds"])
+    scores = evaluate(ctx, best_noisy[2], best_clean[1], best_clean[2])
+    for (name, *_), sc in zip(scored, scores):
         print(f"    dev {name:12s} frame F1 {sc:.3f}")
-    return best[1], best[2], best[3], best[4], best[0]
+    print(f"  noisy: context {ctx} threshold {best_noisy[2]} (mean F1 {best_noisy[0]:.4f}); "
+          f"clean: context {best_clean[1]} threshold {best_clean[2]} (F1 {best_clean[0]:.4f})")
+    return ctx, best_noisy[2], best_clean[1], best_clean[2], float(np.mean(scores))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,6 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=str(Path(__file__).with_name("config.yaml")))
     ap.add_argument("--out", default=str(vad.DEFAULT_MODEL))
     ap.add_argument("--sessions", type=int, help="override the number of sessions")
+    ap.add_argument("--reuse-main", metavar="NPZ",
+                    help="take the GMM pair from an earlier run with this config (the data "
+                         "are regenerated identically) and only re-tune the decision")
     args = ap.parse_args(argv)
     with open(args.config) as fh:
         cfg = yaml.safe_load(fh)
@@ -134,26 +148,34 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(cfg["seed"])
     t0 = time.time()
     x, lab = training_frames(cfg, root, rng)
-    print(f"frames: {len(x)} ({lab.mean():.2f} speech) in {time.time() - t0:.0f} s", flush=True)
-    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
-    z = (x - mean) / scale
+    print(f"frames: {len(x)} ({lab.mean():.2f} speech) "
+          f"in {time.time() - t0:.0f} s", flush=True)
     cap = cfg["max_frames_per_class"]
-    fitted = {}
-    for name, mask in (("speech", lab), ("noise", ~lab)):
-        idx = np.flatnonzero(mask)
-        if len(idx) > cap:
-            idx = rng.choice(idx, cap, replace=False)
-        t1 = time.time()
-        fitted[name], ok = fit_gmm(z[idx], cfg["components"], cfg["seed"])
-        print(f"{name} GMM: {len(idx)} frames, converged={ok}, {time.time() - t1:.0f} s",
-              flush=True)
+    if args.reuse_main:
+        main_model = vad.GMMVad.load(args.reuse_main)
+        mean, scale = main_model.mean, main_model.scale
+        fitted = {"speech": main_model.speech, "noise": main_model.noise}
+    else:
+        mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    z = (x - mean) / scale
+    if not args.reuse_main:
+        fitted = {}
+        for name, mask in (("speech", lab), ("noise", ~lab)):
+            idx = np.flatnonzero(mask)
+            if len(idx) > cap:
+                idx = rng.choice(idx, cap, replace=False)
+            t1 = time.time()
+            fitted[name], ok = fit_gmm(z[idx], cfg["components"], cfg["seed"])
+            print(f"{name} GMM: {len(idx)} frames, converged={ok}, {time.time() - t1:.0f} s",
+                  flush=True)
     model = vad.GMMVad(fitted["speech"], fitted["noise"], mean, scale)
     devs = dev_sets(cfg, root, np.random.default_rng(cfg["seed"] + 1))
-    a, b, thr, thr_clean, score = tune(model, devs, cfg)
-    model = vad.GMMVad(model.speech, model.noise, mean, scale, thr, a, b, thr_clean)
+    (a, b), thr, ctx_clean, thr_clean, score = tune(model, devs, cfg)
+    model = vad.GMMVad(model.speech, model.noise, mean, scale, thr, a, b, thr_clean,
+                       model.dyn_range, ctx_clean)
     model.save(args.out, dev_mean_f1=np.float64(score),
                held_out_ravdess_actors=np.array(vt.HELD_OUT, dtype=np.int64))
-    print(f"wrote {args.out}: context ({a},{b}), thresholds {thr} / {thr_clean}, "
+    print(f"wrote {args.out}: context ({a},{b}) / {ctx_clean}, thresholds {thr} / {thr_clean}, "
           f"dev mean frame F1 {score:.4f}, "
           f"{time.time() - t0:.0f} s in all")
     return 0
