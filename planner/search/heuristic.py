@@ -119,6 +119,11 @@ class RelaxedPlanHeuristic:
             for f in fluents_of(c[1], set()):
                 self.cond_by_fluent.setdefault(f, []).append(na + i)
         self.cond_uses_d = [uses_duration(c[1]) for c in self.conds]
+        self.cond_fluents = [tuple(fluents_of(c[1], set())) for c in self.conds]
+        self.effect_reads: set[int] = set()
+        for effs in self.num_eff:
+            for _, _, e in effs:
+                fluents_of(e, self.effect_reads)
         self.no_pre = [i for i, p in enumerate(self.pre) if not p]
         # effects whose change does not depend on fluents: their intervals, computed once
         self.fixed_eff: list[tuple | None] = []
@@ -170,11 +175,16 @@ class RelaxedPlanHeuristic:
         for p in atoms:
             ftime[p] = 0.0
             heap.append((0.0, p))
+        open_f = dict.fromkeys(self.cond_by_fluent, 0)  # unreached conditions per fluent
         for i, c in enumerate(self.conds):
             if satisfiable(c, lo, hi, 0.001, INF):
                 ftime[na + i] = 0.0
                 heap.append((0.0, na + i))
+            else:
+                for f in self.cond_fluents[i]:
+                    open_f[f] += 1
         heapq.heapify(heap)
+        read = self.effect_reads
         dur = {}
         pending_num = []  # (time, action) for numeric effects of fired actions
 
@@ -205,8 +215,8 @@ class RelaxedPlanHeuristic:
         def widen_by(effs, t, i, rep):
             touched = set()
             for op, f, a, b in effs:
-                if a != a or b != b:
-                    continue
+                if a != a or b != b or not (open_f.get(f) or f in read):
+                    continue  # nothing left to learn from this fluent
                 if op == "increase":
                     nlo, nhi = lo[f] + a, hi[f] + b
                 elif op == "decrease":
@@ -222,6 +232,8 @@ class RelaxedPlanHeuristic:
                 for c in self.cond_by_fluent.get(f, ()):
                     if ftime[c] == INF and satisfiable(self.conds[c - na], lo, hi, 0.001, INF):
                         ftime[c], sup[c] = t, i
+                        for g in self.cond_fluents[c - na]:
+                            open_f[g] -= 1
                         if rep > 1:
                             reps[c] = rep
                         heapq.heappush(heap, (t, c))

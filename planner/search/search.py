@@ -143,19 +143,26 @@ class Searcher:
                     out.add(round(x, 3))
         return sorted(out)[:6]
 
-    def successors(self, node: Node):
+    def successors(self, node: Node, only=None):
         """Operators: ("start", action, duration) and ("end",).
 
         Starts at one epoch that do not interfere commute; only the increasing order
         of action ids is generated (the other orders reach the same state).
+        ``only``: start just these actions, each with at most two durations (the
+        shortest that reaches a threshold, and the longest): the helpful pass of EHC.
         """
         last = node.step
         same_epoch = last is not None and last[0] == "start" and abs(last[2] - node.time) <= TOLERANCE
         for a in self.applicable(node):
+            if only is not None and a.index not in only:
+                continue
             if same_epoch and a.index < last[1] and \
                     not a.start.interferes(self.task.actions[last[1]].start):
                 continue
-            for d in self.durations(a, node.values):
+            ds = self.durations(a, node.values)
+            if only is not None and len(ds) > 2:
+                ds = [ds[1], ds[-1]]
+            for d in ds:
                 yield ("start", a.index, d)
         if node.running:
             yield ("end",)
@@ -238,10 +245,12 @@ class Searcher:
         while frontier and len(seen) < limit:
             nxt = []
             for node, h in frontier:
-                preferred = set(h[2])
-                for op in self.successors(node):
-                    if helpful_only and op[0] == "start" and op[1] not in preferred:
-                        continue
+                # most promising first: the climb stops at the first better child
+                rank = {a: r for r, a in enumerate(h[4])}
+                ops = sorted(self.successors(node, set(h[2]) if helpful_only else None),
+                             key=lambda op: (-1 if h[3] else len(rank)) if op[0] == "end"
+                             else rank.get(op[1], len(rank) + 1))
+                for op in ops:
                     child = self.apply(node, op)
                     self.generated += 1
                     if child is None:
