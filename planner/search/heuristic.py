@@ -322,7 +322,7 @@ class RelaxedPlanHeuristic:
                 broken |= self.breaks[a] & atoms
         h_time = max([ftime[g] for g in goal] + [e - now for e, _, _ in running] + [0.0])
         preferred = tuple(a for a in count if atime[a] == 0.0)
-        relaxed_plan = sorted(count, key=lambda a: atime[a])
+        relaxed_plan = sorted(count, key=lambda a: (atime[a], a))
         return sum(count.values()) + len(broken), h_time, preferred, running_needed, relaxed_plan
 
 
