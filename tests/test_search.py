@@ -163,7 +163,7 @@ def test_ipc_small_instances_give_valid_plans(pddl_bench_root, folder):
 
 def test_anytime_never_worse_than_first():
     task = _task()
-    first = plan(task, time_limit=5)
+    first = plan(task, 5)  # the contract's positional form
     best = plan(task, time_limit=2, anytime=True)
     assert _valid(task, best) is None
     assert best.makespan <= first.makespan + 1e-9

@@ -1,4 +1,4 @@
-"""Temporal forward search: ``plan(task, state=None, time_limit=10.0, anytime=False) -> Plan``."""
+"""Temporal forward search: ``plan(task, time_limit=10.0, *, state=None, anytime=False) -> Plan``."""
 
 from .search import NoPlanError, Timeout, Unsolvable, plan
 

@@ -434,7 +434,7 @@ def _remap(e, fmap):
     return (e[0], *(_remap(x, fmap) for x in e[1:]))
 
 
-def plan(task: Task, state: State | None = None, time_limit: float = 10.0, anytime: bool = False,
+def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, anytime: bool = False,
          on_plan=None) -> Plan:
     """A valid plan from ``state`` (default: the task's initial state).
 
