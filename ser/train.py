@@ -87,6 +87,8 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
         if unknown:
             raise InputError(path, f"unknown config section(s): {', '.join(sorted(unknown))}")
         cfg = _merge(cfg, raw)
+        if "tasks" in raw:  # the task list is replaced, not merged: absent tasks are off
+            cfg["tasks"] = dict(raw["tasks"] or {})
     cfg = _merge(cfg, overrides or {})
     if cfg["normalization"]["mode"] not in ("global", "corpus", "speaker"):
         raise InputError(path or "config", "normalization.mode must be global, corpus or speaker")

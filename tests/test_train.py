@@ -150,3 +150,10 @@ def test_torchrun_two_cpu_processes(tmp_path, corpus):
     assert summary["world_size"] == 2
     assert len((out / "metrics.jsonl").read_text().splitlines()) == 2
     assert ArousalModel.load(out / "model.npz").config["hidden"] == 128
+
+
+def test_tasks_in_config_replace_the_defaults(tmp_path):
+    cfg = tmp_path / "single.yaml"
+    cfg.write_text("tasks: {arousal: 1.0}\n")
+    assert train.load_config(cfg)["tasks"] == {"arousal": 1.0}
+    assert set(train.load_config(None)["tasks"]) == {"arousal", "gender", "valence", "naturalness"}

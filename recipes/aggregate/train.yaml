@@ -22,11 +22,8 @@ model:
   dropout: 0.3
   pooling: attention
   input_stats: true       # heads also see the utterance mean/std of the input (skip path)
-tasks:
-  arousal: 1.0
-  gender: 0.1
-  valence: 0.3
-  naturalness: 0.3
+tasks:                     # arousal only: equal or better than multi-task in every protocol
+  arousal: 1.0             # measured (MODEL_CARD.md); multi-task weights: multitask.yaml
 train:
   epochs: 20
   batch_size: 32
