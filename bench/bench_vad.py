@@ -5,7 +5,8 @@
 Test set (``bench/vad_testset.py``): all utterances of RAVDESS Actor_01
 (held out of VAD training) concatenated with 0.2-3 s silences, clean and
 mixed with white, pink and babble (RAVDESS actors 2-6, also held out) noise
-at 20/10/5/0 dB; ground truth from the clean signal's energy.  Reports frame
+at 20/10/5/0 dB, and synthetic motor and fan noise at 10/5 dB (reported, no
+goal); ground truth from the clean signal's energy.  Reports frame
 F1 at 20 ms and utterance F1 (one-to-one match at IoU >= 0.5 after the
 0.5 s / 1 s segmenter rules, applied to truth and predictions alike), the
 real-time factor of VAD + segmenter on one core, and the peak RSS of
@@ -155,16 +156,27 @@ def write_long(path: Path, seconds: float, base: np.ndarray) -> None:
             done += k
 
 
+_WRAP = """
+import resource, subprocess, sys, time
+t0 = time.perf_counter()
+subprocess.run([sys.executable, "-m", "ser.cli.segment", "--json", sys.argv[1]],
+               stdout=subprocess.DEVNULL, check=True)
+print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, time.perf_counter() - t0)
+"""
+
+
 def peak_rss_mb(path: Path) -> tuple[float, float]:
-    """Peak RSS (MB) and wall time of ``ser-segment --json path`` in a fresh process."""
-    t0 = time.perf_counter()
-    p = subprocess.Popen([sys.executable, "-m", "ser.cli.segment", "--json", str(path)],
-                         stdout=subprocess.DEVNULL, cwd=ROOT)
-    _, status, usage = os.wait4(p.pid, 0)
-    p.returncode = os.waitstatus_to_exitcode(status)
-    if p.returncode != 0:
-        raise RuntimeError(f"ser-segment failed on {path}")
-    return usage.ru_maxrss / 1024.0, time.perf_counter() - t0
+    """Peak RSS (MB) and wall time of ``ser-segment --json path`` in a fresh process.
+
+    A small wrapper process starts it: Linux counts the memory of the process
+    that forked a child in the child's peak RSS, and this benchmark is big.
+    """
+    out = subprocess.run([sys.executable, "-c", _WRAP, str(path)], capture_output=True,
+                         text=True, cwd=ROOT)
+    if out.returncode != 0:
+        raise RuntimeError(f"ser-segment failed on {path}: {out.stderr.strip()[-300:]}")
+    kb, seconds = out.stdout.split()
+    return int(kb) / 1024.0, float(seconds)
 
 
 # ------------------------------------------------------------------ main

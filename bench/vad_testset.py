@@ -14,6 +14,8 @@ Shared by the benchmark (``bench/bench_vad.py``) and the training recipe
   mean noise power).  Noises: white, pink (1/f), brown (1/f^2), babble
   (6 overlapped talkers not in the session), motor (whine with harmonics,
   switching on and off) and fan (broadband hum with blade tones).
+* The benchmark: RAVDESS Actor_01 (all 60 files; 20 with ``quick``), clean,
+  white / pink / babble at 20, 10, 5, 0 dB, and motor / fan at 10 and 5 dB.
 """
 
 from __future__ import annotations
@@ -217,6 +219,13 @@ def conditions(quick: bool = False) -> list[tuple[str, str, float | None]]:
             if quick and s == 20:
                 continue
             out.append((f"{kind} {s} dB", kind, float(s)))
+    # robot-room noises, reported only: synthetic, from the same generators as the
+    # VAD's training noise (other random draws), so in-domain for the GMM VAD
+    for kind in ("motor", "fan"):
+        for s in (10, 5):
+            if quick and s == 10:
+                continue
+            out.append((f"{kind} {s} dB", kind, float(s)))
     return out
 
 
@@ -240,7 +249,7 @@ def build_testset(root: Path, speaker: int = TEST_SPEAKER, quick: bool = False,
         if kind == "none":
             out.append((name, sess.y, sess.labels))
             continue
-        noise = {"white": white, "pink": pink}.get(kind)
+        noise = {"white": white, "pink": pink, "motor": motor, "fan": fan}.get(kind)
         z = noise(n, nrng) if noise else babble(n, nrng, bab_files)
         out.append((name, mix(sess, z, snr), sess.labels))
     return out

@@ -15,14 +15,16 @@ Design (the recipe, data and measurements are in ``recipes/vad/README.md``):
   so the detector adapts to each recording's noise level and colour (white,
   pink, fans, motors) within about two seconds, and absolute level does not
   matter.
-* **Features** (``FEATURE_NAMES``, 32): per-band a-posteriori SNR (log
+* **Features** (``FEATURE_NAMES``, 34): per-band a-posteriori SNR (log
   energy minus floor) and the same for the speech band; the frame's level
   below the recent peak and above the recent mean (clean speech is judged
   against its loudest frames; a talker in front of babble rises above its
   mean); the recent peak-over-floor range (tells clean from noisy
   recordings); spectral flatness; voicing, the normalised autocorrelation
   peak of the noise-whitened 0-2 kHz spectrum at 2-12.5 ms lags (speech is
-  periodic, hiss, fans and breath are not); six cepstral shape coefficients.
+  periodic, hiss, fans and breath are not); six cepstral shape coefficients;
+  spectral flux and the spread of the speech-band level over 200 ms (speech
+  moves from sound to sound, a motor whining or a fan holds still).
 * **Models.** Two full-covariance GMMs, speech and non-speech, fitted with
   scikit-learn by ``recipes/vad/train_vad.py`` on labelled frames of the
   corpora mixed with synthetic noises; the parameters live in
@@ -62,6 +64,7 @@ N_FFT = 512
 N_BANDS = 20
 F_MIN, F_MAX = 100.0, 8000.0
 SMOOTH_FRAMES = 3
+MOD_FRAMES = 10  # 200 ms: about one syllable
 FLOOR_SECONDS = 2.0
 N_CEPS = 6
 LONG_SECONDS = 5.0  # context of the level-relative features
@@ -73,6 +76,7 @@ DEFAULT_MODEL = Path(__file__).resolve().parent / "assets" / "vad_gmm.npz"
 FEATURE_NAMES = (
     [f"snr_band{b:02d}" for b in range(N_BANDS)]
     + ["snr_speechband", "below_peak", "above_mean", "peak_over_floor", "flatness", "voicing"]
+    + ["flux", "modulation"]
     + [f"ceps{c}" for c in range(1, N_CEPS + 1)]
 )
 _DYN = FEATURE_NAMES.index("peak_over_floor")
@@ -176,6 +180,7 @@ class FeatureStream:
         # samples from absolute index frames_done * FRAME - PAST on (zeros before the start)
         self._buf = np.zeros(PAST, dtype=np.float32)
         self._smooth_hist = None  # last SMOOTH_FRAMES-1 band log energies
+        self._mod_hist = None  # last MOD_FRAMES-1 speech-band log energies
         self.floor_frames = int(round(FLOOR_SECONDS / FRAME_SECONDS))
         self._min_hist = np.full((self.floor_frames - 1, N_BANDS + 1), np.inf, dtype=np.float32)
         self.long_frames = int(round(LONG_SECONDS / FRAME_SECONDS))
@@ -233,6 +238,18 @@ class FeatureStream:
             smooth += ext_log[SMOOTH_FRAMES - 1 - k: len(ext_log) - k]
         smooth *= np.float32(1.0 / SMOOTH_FRAMES)
         self._smooth_hist = ext_log[len(ext_log) - (SMOOTH_FRAMES - 1):]
+
+        # change over time: speech moves from sound to sound, motors and fans hold still.
+        # flux: mean absolute change of the band log energies since the last frame;
+        # modulation: spread of the speech-band level over the last MOD_FRAMES frames
+        prev = ext_log[SMOOTH_FRAMES - 2:len(ext_log) - 1, :N_BANDS]
+        flux = np.abs(logb[:, :N_BANDS] - prev).mean(axis=1)
+        if self._mod_hist is None:
+            self._mod_hist = np.repeat(logb[:1, N_BANDS], MOD_FRAMES - 1)
+        lev = np.concatenate([self._mod_hist, logb[:, N_BANDS]])
+        win = np.lib.stride_tricks.sliding_window_view(lev, MOD_FRAMES)
+        modulation = win.std(axis=1)
+        self._mod_hist = lev[len(lev) - (MOD_FRAMES - 1):]
         floor = _sliding_min(self._min_hist, smooth, self.floor_frames)
         self._min_hist = np.concatenate([self._min_hist, smooth], axis=0)[-(self.floor_frames - 1):]
         snr = np.clip(logb - floor, -SNR_CLIP, SNR_CLIP)
@@ -280,7 +297,8 @@ class FeatureStream:
 
         feats = np.concatenate(
             [snr, below_peak[:, None], above_mean[:, None], dyn[:, None], flat[:, None],
-             voicing[:, None].astype(np.float32), ceps], axis=1)
+             voicing[:, None].astype(np.float32), ceps, flux[:, None],
+             modulation[:, None].astype(np.float32)], axis=1)
         self.frames_done += n
         return feats.astype(np.float32)
 

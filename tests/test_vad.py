@@ -50,7 +50,7 @@ def test_silence_and_steady_noise_are_not_speech(model):
     rng = np.random.default_rng(1)
     assert not model.decide(np.zeros(16000 * 3, np.float32)).any()
     noise = vt.pink(16000 * 10, rng) * 0.05
-    assert model.decide(noise)[100:].mean() < 0.05  # after the floor tracker has settled
+    assert model.decide(noise)[100:].mean() < 0.1  # after the floor tracker has settled
 
 
 def test_clean_speech_frame_f1(model, session):

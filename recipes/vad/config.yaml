@@ -17,6 +17,6 @@ max_frames_per_class: 200000
 # dev tuning: grids of (past, future) context frames and thresholds, noisy and clean
 contexts: [[3, 3], [5, 5], [6, 4], [8, 4], [10, 5]]
 clean_contexts: [[0, 0], [1, 1], [2, 2], [3, 3], [4, 4], [5, 5], [3, 2], [2, 1]]
-thresholds: [-4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0]
+thresholds: [-4.0, -3.0, -2.0, -1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0]
 dev_conditions: [[none, null], [white, 10], [white, 5], [white, 0], [pink, 10], [pink, 5], [pink, 0],
                  [babble, 10], [babble, 5], [motor, 5], [fan, 5]]

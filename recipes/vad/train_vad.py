@@ -99,7 +99,9 @@ def tune(model: vad.GMMVad, devs, cfg: dict):
     """Smoothing contexts and thresholds with the best dev frame F1.
 
     The noisy pair (context, threshold) maximises the mean F1 over the noisy dev
-    sessions, the clean pair the F1 of the clean one: the cleanliness weight is
+    sessions (the mean over noise kinds of the mean over their SNRs, so that
+    white and pink at three SNRs do not outvote the fan), the clean pair the F1
+    of the clean one: the cleanliness weight is
     about 0 and 1 there, so the two choices are separable.
     """
     scored = []
@@ -116,7 +118,13 @@ def tune(model: vad.GMMVad, devs, cfg: dict):
 
     noisy = [i for i, (name, *_) in enumerate(scored) if not name.startswith("none")]
     clean = [i for i, (name, *_) in enumerate(scored) if name.startswith("none")]
-    best_noisy = max((float(np.mean([evaluate(c, t, c, 0.0)[i] for i in noisy])), tuple(c), t)
+    kinds = sorted({scored[i][0].split()[0] for i in noisy})
+
+    def noisy_score(scores: list[float]) -> float:  # every noise kind counts equally
+        return float(np.mean([np.mean([scores[i] for i in noisy if scored[i][0].split()[0] == k])
+                              for k in kinds]))
+
+    best_noisy = max((noisy_score(evaluate(c, t, c, 0.0)), tuple(c), t)
                      for c in cfg["contexts"] for t in cfg["thresholds"])
     ctx = best_noisy[1]
     nested = [c for c in cfg["clean_contexts"] if c[0] <= ctx[0] and c[1] <= ctx[1]]
