@@ -15,6 +15,11 @@ Protocols:
   (speaker-grouped K-fold: each speaker is tested exactly once, by a model that
   never heard them), used where one LSTM per speaker costs too much CPU.
 - ``loco``: leave one corpus out: train on the other two, test on it.
+- ``stream``: LOCO trainings scored as deployment sees them: per held-out
+  speaker, utterances in a fixed shuffled order, normalised with running
+  statistics primed by the global ones and updated utterance by utterance
+  (``StreamRecognizer.classify``), for each ``--stream-priors`` value of
+  ``prior_frames``; the batch (whole-speaker) LOCO score comes with it.
 - ``aggregate``: train-on-all, test-on-other-speakers: folds hold out a
   group of speakers of every corpus at once and train on all the rest of all
   three corpora (the paper's aggregated-corpora setting), reported per corpus.
@@ -75,8 +80,11 @@ def speaker_folds(speakers: list[str], k: int, seed: int = 0) -> list[list[str]]
 # --------------------------------------------------------------------------- models
 
 
-def lstm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
-    """P(high) for test items from an LSTM trained on train items (own val split)."""
+def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=()):
+    """P(high) for test items from an LSTM trained on train items (own val split).
+
+    With ``stream_priors`` also returns ``{prior_frames: P(high)}`` of the
+    streaming protocol (:func:`stream_p_high`) on the same test items."""
     import torch
 
     from ser import train
@@ -91,7 +99,38 @@ def lstm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
     inputs = train.normalise_items(items, cfg, prior)
     model, temperature, _ = train.fit(items, inputs, tr, va, cfg, progress=False)
     logits = train._logits(model, inputs, list(test_idx))["arousal"]
-    return torch.softmax(logits / temperature, 1)[:, 1].numpy()
+    p = torch.softmax(logits / temperature, 1)[:, 1].numpy()
+    if not stream_priors:
+        return p
+    runtime = train.runtime_of(model, prior, cfg, temperature)
+    return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
+
+
+def stream_order(test_items, seed: int = 0) -> list[int]:
+    """Positions of test_items per speaker (sorted) in a fixed shuffled order."""
+    rng = np.random.default_rng(seed)
+    by_speaker: dict[str, list[int]] = {}
+    for n, it in enumerate(test_items):
+        by_speaker.setdefault(it.speaker, []).append(n)
+    return [by_speaker[s][j] for s in sorted(by_speaker)
+            for j in rng.permutation(len(by_speaker[s]))]
+
+
+def stream_p_high(runtime, test_items, prior_frames: float, seed: int = 0) -> np.ndarray:
+    """P(high) per test item as a deployed stream gives it: one stream per speaker,
+    statistics primed by the model's global ones with ``prior_frames`` pseudo-frames and
+    updated with each utterance before it is classified (``StreamRecognizer.classify``)."""
+    from ser.normalize import StreamNormalizer
+
+    streams: dict[str, StreamNormalizer] = {}
+    stats = [None] * len(test_items)
+    for n in stream_order(test_items, seed):
+        it = test_items[n]
+        s = streams.setdefault(it.speaker, StreamNormalizer(runtime.stats, prior_frames,
+                                                            runtime.mean_weight))
+        s.running.update(it.x)
+        stats[n] = s.stats()
+    return runtime.p_high([it.x for it in test_items], stats)
 
 
 def functionals(x: np.ndarray) -> np.ndarray:
@@ -126,10 +165,12 @@ def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
 # --------------------------------------------------------------------------- protocols
 
 
-def _run_folds(items, folds, model_name, cfg, label, train_filter=None):
-    """folds: list of (train_idx, test_idx); returns aggregated report over all test items."""
+def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
+    """folds: list of (train_idx, test_idx); returns aggregated report over all test items
+    (with ``stream_priors``, LSTM only: ``rep["stream"][prior_frames]`` reports too)."""
     cache: dict = {}
     y_all, p_all, g_all = [], [], []
+    ps_all: dict = {pf: [] for pf in stream_priors}
     started = time.perf_counter()
     for n, (tr, te) in enumerate(folds, 1):
         t0 = time.perf_counter()
@@ -137,7 +178,11 @@ def _run_folds(items, folds, model_name, cfg, label, train_filter=None):
             tr = [i for i in tr if "#aug" not in items[i].group]
             p = svm_fold(items, tr, te, cfg, cache)
         else:
-            p = lstm_fold(items, tr, te, cfg)
+            p = lstm_fold(items, tr, te, cfg, stream_priors)
+            if stream_priors:
+                p, ps = p
+                for pf in stream_priors:
+                    ps_all[pf] += list(ps[pf])
         y = [items[i].labels["arousal"] for i in te]
         fold_ua = ev.scores(y, (np.asarray(p) >= 0.5).astype(int))["ua"]
         print(f"  {label} fold {n}/{len(folds)}: test {len(te)} UA {100 * fold_ua:.1f} "
@@ -146,6 +191,8 @@ def _run_folds(items, folds, model_name, cfg, label, train_filter=None):
         p_all += list(p)
         g_all += [items[i].corpus for i in te]
     rep = ev.report(y_all, p_all, g_all)
+    if stream_priors:
+        rep["stream"] = {f"{pf:g}": ev.report(y_all, ps_all[pf], g_all) for pf in stream_priors}
     rep["seconds"] = round(time.perf_counter() - started, 1)
     rep["folds"] = len(folds)
     return rep
@@ -162,14 +209,33 @@ def loso(items, corpus, model_name, cfg, k):
     return _run_folds(items, folds, model_name, cfg, f"loso {corpus}")
 
 
-def loco(items, model_name, cfg):
+def loco(items, model_name, cfg, stream_priors=()):
     out = {}
-    for corpus in sorted({it.corpus for it in items}):
+    corpora = sorted({it.corpus for it in items})
+    for corpus in corpora:
         tr = [i for i, it in enumerate(items) if it.corpus != corpus]
         te = [i for i, it in enumerate(items) if it.corpus == corpus and "#aug" not in it.group]
-        out[corpus] = _run_folds(items, [(tr, te)], model_name, cfg, f"loco {corpus}")
-    out["mean_ua"] = float(np.mean([out[c]["ua"] for c in out]))
+        out[corpus] = _run_folds(items, [(tr, te)], model_name, cfg, f"loco {corpus}",
+                                 stream_priors)
+    out["mean_ua"] = float(np.mean([out[c]["ua"] for c in corpora]))
+    if stream_priors:
+        out["stream_mean_ua"] = {f"{pf:g}": float(np.mean([out[c]["stream"][f"{pf:g}"]["ua"]
+                                                         for c in corpora]))
+                                 for pf in stream_priors}
     return out
+
+
+def _set(cfg: dict, assignment: str) -> None:
+    """``section.key=value`` (value parsed as YAML) into cfg; ``tasks.x=0`` drops task x."""
+    import yaml
+
+    key, sep, value = assignment.partition("=")
+    parts = key.strip().split(".")
+    if not sep or len(parts) != 2:
+        raise SystemExit(f"protocols: --set wants section.key=value, not {assignment!r}")
+    if parts[0] not in cfg:
+        raise SystemExit(f"protocols: unknown config section {parts[0]!r}")
+    cfg[parts[0]][parts[1]] = yaml.safe_load(value)
 
 
 def aggregate(items, model_name, cfg, k):
@@ -189,10 +255,12 @@ def aggregate(items, model_name, cfg, k):
     return _run_folds(items, folds, model_name, cfg, "aggregate")
 
 
-def _config(path, single_task: bool, epochs: int | None, copies: int | None):
+def _config(path, single_task: bool, epochs: int | None, copies: int | None, sets=()):
     from ser import train
 
     cfg = train.load_config(path)
+    for assignment in sets:
+        _set(cfg, assignment)
     if single_task:
         cfg["tasks"] = {"arousal": 1.0}
     if epochs is not None:
@@ -215,12 +283,17 @@ def table(out_dir: Path) -> str:
     for f in sorted(out_dir.glob("*.json")):
         r = json.loads(f.read_text())
         res = r["result"]
-        if r["protocol"] == "loco":
+        if r["protocol"] in ("loco", "stream"):
             per = ", ".join(f"{c} {100 * res[c]['ua']:.1f}" for c in sorted(res) if c != "mean_ua")
             wa = np.mean([res[c]["wa"] for c in res if c != "mean_ua"])
             f1 = np.mean([res[c]["f1"] for c in res if c != "mean_ua"])
-            lines.append(f"| LOCO (mean) | {r['model']} | {100 * res['mean_ua']:.1f} | {100 * wa:.1f} | "
+            lines.append(f"| LOCO (mean){' ' + r['tag'] if r.get('tag') else ''} | {r['model']} | {100 * res['mean_ua']:.1f} | {100 * wa:.1f} | "
                          f"{100 * f1:.1f} | {per} | 3 | {r['epochs']} | {r['copies']} |")
+            for pf, ua in res.get("stream_mean_ua", {}).items():
+                per = ", ".join(f"{c} {100 * res[c]['stream'][pf]['ua']:.1f}"
+                                for c in sorted(res) if c in CORPORA)
+                lines.append(f"| stream prior {pf} | {r['model']} | {100 * ua:.1f} | | | {per} "
+                             f"| 3 | {r['epochs']} | {r['copies']} |")
         else:
             per = ", ".join(f"{c} {100 * v['ua']:.1f}" for c, v in res.get("per_corpus", {}).items())
             name = f"LOSO {r['corpus']}" if r["protocol"] == "loso" else "aggregate"
@@ -232,7 +305,7 @@ def table(out_dir: Path) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="arousal evaluation protocols")
-    p.add_argument("protocol", choices=("loso", "loco", "aggregate", "all", "table"))
+    p.add_argument("protocol", choices=("loso", "loco", "stream", "aggregate", "all", "table"))
     p.add_argument("--corpus", choices=CORPORA, help="for loso (default: each)")
     p.add_argument("--model", choices=("lstm", "svm"), default="lstm")
     p.add_argument("--single-task", action="store_true", help="arousal head only")
@@ -242,6 +315,11 @@ def main(argv=None) -> int:
                         "6 for ravdess; aggregate 5")
     p.add_argument("--epochs", type=int)
     p.add_argument("--copies", type=int, help="augmented copies (override the config)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override one config value (repeatable), e.g. tasks.gender=0.1")
+    p.add_argument("--stream-priors", default="300,1000,3000",
+                   help="prior_frames values scored by the stream protocol (comma-separated)")
+    p.add_argument("--tag", default="", help="suffix of the result file name (variants)")
     p.add_argument("--out", default=str(REPO / "runs" / "protocols"))
     args = p.parse_args(argv)
     out_dir = Path(args.out)
@@ -262,26 +340,35 @@ def main(argv=None) -> int:
         jobs.append((args.protocol, None, args.model, args.single_task))
     loaded: dict = {}
     for proto, corpus, model_name, single in jobs:
-        cfg = _config(args.config, single, args.epochs, args.copies)
+        cfg = _config(args.config, single, args.epochs, args.copies, args.set)
         copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
         if copies not in loaded:
             loaded[copies] = load(cfg, copies=copies)
         items = loaded[copies]
         variant = "svm" if model_name == "svm" else ("lstm-single" if single else "lstm-multi")
         name = f"{proto}-{corpus}-{variant}" if corpus else f"{proto}-{variant}"
+        name += f"-{args.tag}" if args.tag else ""
         if proto == "loso":
             k = args.folds if args.folds is not None else (6 if corpus == "ravdess" else 0)
             rep = loso(items, corpus, model_name, cfg, k)
         elif proto == "loco":
             rep = loco(items, model_name, cfg)
+        elif proto == "stream":
+            priors = [float(v) for v in args.stream_priors.split(",") if v.strip()]
+            rep = loco(items, model_name, cfg, priors if model_name == "lstm" else ())
         else:
             rep = aggregate(items, model_name, cfg, args.folds or 5)
         record = {"protocol": proto, "corpus": corpus, "model": variant, "config": args.config,
-                  "epochs": cfg["train"]["epochs"], "copies": copies, "result": rep}
+                  "epochs": cfg["train"]["epochs"], "copies": copies, "sets": args.set,
+                  "tag": args.tag, "tasks": cfg["tasks"], "result": rep}
         (out_dir / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
-        if proto == "loco":
-            per = " ".join(f"{c}={100 * rep[c]['ua']:.1f}" for c in sorted(rep) if c != "mean_ua")
+        if proto in ("loco", "stream"):
+            per = " ".join(f"{c}={100 * rep[c]['ua']:.1f}" for c in sorted(rep) if c in CORPORA)
             print(f"{name:<40} mean UA {100 * rep['mean_ua']:5.1f}  {per}", flush=True)
+            for pf, ua in rep.get("stream_mean_ua", {}).items():
+                per = " ".join(f"{c}={100 * rep[c]['stream'][pf]['ua']:.1f}"
+                               for c in sorted(rep) if c in CORPORA)
+                print(f"{'  stream prior ' + pf:<40} mean UA {100 * ua:5.1f}  {per}", flush=True)
         else:
             print(_summary_line(name, rep), flush=True)
     return 0
