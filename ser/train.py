@@ -59,7 +59,8 @@ DEFAULTS: dict = {
               "attention_dim": 64, "input_stats": False},
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
-              "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3},
+              "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
+              "aux_decay": 1.0},
     "output": "runs/model",
 }
 
@@ -342,9 +343,13 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
             per = len(batches) // world
             batches = batches[rank * per : (rank + 1) * per]
         total, parts_sum, n_b = 0.0, {}, 0
+        # auxiliary weights decay by train.aux_decay per epoch (1.0: constant), so the
+        # auxiliary tasks shape the early representation and arousal owns the end
+        decay = float(t["aux_decay"]) ** (epoch - 1)
+        weights = {k: v if k == "arousal" else v * decay for k, v in tasks.items()}
         for b in batches:
             x, lens = _pad(inputs, b)
-            loss, parts = multitask_loss(train_model(x, lens), _targets(items, b), tasks,
+            loss, parts = multitask_loss(train_model(x, lens), _targets(items, b), weights,
                                          class_weights)
             opt.zero_grad()
             loss.backward()
