@@ -87,17 +87,6 @@ print(f"{t1 - t0:.4f} {t2 - t1:.4f} {r.duration:.3f} {len(r.utterances)}")
 print("PEAK_RSS_KB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
 """
 
-CLI_PROBE = r"""
-import resource, runpy, sys
-sys.argv = ["ser-infer"] + sys.argv[1:]
-try:
-    runpy.run_module("ser.cli.infer", run_name="__main__")
-except SystemExit as exc:
-    code = exc.code
-print("PEAK_RSS_KB", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)
-sys.exit(code)
-"""
-
 
 def pinned(cmd: list[str]) -> list[str]:
     return (["taskset", "-c", "0"] if shutil.which("taskset") else []) + cmd
@@ -115,16 +104,19 @@ def bench_rtf(path: Path) -> tuple[float, float, float]:
 
 
 def bench_cold_start(path: Path) -> tuple[float, float]:
-    walls, rsss = [], []
+    """The installed `ser-infer` command itself: median wall time, worst peak RSS (kernel rusage)."""
     exe = shutil.which("ser-infer")
+    cmd = [exe, str(path)] if exe else [sys.executable, "-m", "ser.cli.infer", str(path)]
+    walls, rsss = [], []
     for _ in range(5):
-        if exe:
-            cmd = [sys.executable, "-c", CLI_PROBE, str(path)]
-        else:
-            cmd = [sys.executable, "-m", "ser.cli.infer", str(path)]
-        wall, rss, _ = run_measured(cmd)
-        walls.append(wall)
-        rsss.append(rss)
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        _, status, usage = os.wait4(proc.pid, 0)
+        walls.append(time.perf_counter() - t0)
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{cmd} exited {proc.returncode}")
+        rsss.append(usage.ru_maxrss / 1024)
     return statistics.median(walls), max(rsss)
 
 
