@@ -284,18 +284,20 @@ def table(out_dir: Path) -> str:
         r = json.loads(f.read_text())
         res = r["result"]
         if r["protocol"] in ("loco", "stream"):
-            per = ", ".join(f"{c} {100 * res[c]['ua']:.1f}" for c in sorted(res) if c != "mean_ua")
-            wa = np.mean([res[c]["wa"] for c in res if c != "mean_ua"])
-            f1 = np.mean([res[c]["f1"] for c in res if c != "mean_ua"])
-            lines.append(f"| LOCO (mean){' ' + r['tag'] if r.get('tag') else ''} | {r['model']} | {100 * res['mean_ua']:.1f} | {100 * wa:.1f} | "
+            corpora = [c for c in sorted(res) if c in CORPORA]
+            per = ", ".join(f"{c} {100 * res[c]['ua']:.1f}" for c in corpora)
+            wa = np.mean([res[c]["wa"] for c in corpora])
+            f1 = np.mean([res[c]["f1"] for c in corpora])
+            model = r["model"] + (f" {r['tag']}" if r.get("tag") else "")
+            lines.append(f"| LOCO (mean) | {model} | {100 * res['mean_ua']:.1f} | {100 * wa:.1f} | "
                          f"{100 * f1:.1f} | {per} | 3 | {r['epochs']} | {r['copies']} |")
             for pf, ua in res.get("stream_mean_ua", {}).items():
-                per = ", ".join(f"{c} {100 * res[c]['stream'][pf]['ua']:.1f}"
-                                for c in sorted(res) if c in CORPORA)
-                lines.append(f"| stream prior {pf} | {r['model']} | {100 * ua:.1f} | | | {per} "
+                per = ", ".join(f"{c} {100 * res[c]['stream'][pf]['ua']:.1f}" for c in corpora)
+                lines.append(f"| stream prior {pf} | {model} | {100 * ua:.1f} | | | {per} "
                              f"| 3 | {r['epochs']} | {r['copies']} |")
         else:
             per = ", ".join(f"{c} {100 * v['ua']:.1f}" for c, v in res.get("per_corpus", {}).items())
+            r["model"] += f" {r['tag']}" if r.get("tag") else ""
             name = f"LOSO {r['corpus']}" if r["protocol"] == "loso" else "aggregate"
             lines.append(f"| {name} | {r['model']} | {100 * res['ua']:.1f} | {100 * res['wa']:.1f} | "
                          f"{100 * res['f1']:.1f} | {per} | {res['folds']} | {r['epochs']} | "
