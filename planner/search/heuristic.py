@@ -19,6 +19,7 @@ from ..task import Task, evaluate, fluents_of, uses_duration
 
 INF = math.inf
 MAX_REPEATS = 40
+THREAT_DEPTH = 4  # a condition k harms away from failing costs 1/k
 
 
 def _mul(a, b, c, d):
@@ -134,6 +135,24 @@ class RelaxedPlanHeuristic:
                 continue
             dlo, dhi = max(b[0], 0.001), b[1]
             self.fixed_eff.append(tuple((op, f, *interval(e, (), (), dlo, dhi)) for op, f, e in effs))
+
+        # numeric conditions linear in one fluent (alpha + beta * f op 0), and the unconditional
+        # numeric effects on such fluents: what a relaxed plan's own actions may break
+        self.lin: dict[int, tuple] = {}
+        for i, c in enumerate(self.conds):
+            fl = self.cond_fluents[i]
+            if len(fl) == 1 and not self.cond_uses_d[i]:
+                f, probe = fl[0], [0.0] * len(task.fluents)
+                v = []
+                for x in (0.0, 1.0, 2.0):
+                    probe[f] = x
+                    v.append(evaluate(c[1], probe))
+                if v[1] != v[0] and abs((v[2] - v[1]) - (v[1] - v[0])) < 1e-9:
+                    self.lin[na + i] = (f, v[0], v[1] - v[0], c[0])
+        lin_fl = {x[0] for x in self.lin.values()}
+        self.harm = [tuple((op, f, e) for snap in (a.start, a.end) for op, f, e in snap.effect.num
+                           if f in lin_fl and op in ("increase", "decrease", "assign"))
+                     for a in task.actions]
 
         self.need0 = [len(p) for p in self.pre]
         # shortest duration of actions with constant bounds (the fast path of the exploration)
@@ -320,10 +339,46 @@ class RelaxedPlanHeuristic:
         for a in count:
             if self.breaks[a]:
                 broken |= self.breaks[a] & atoms
+        threats = self._threats(count, base, dur, ftime, sup, seen, goal_set)
         h_time = max([ftime[g] for g in goal] + [e - now for e, _, _ in running] + [0.0])
         preferred = tuple(a for a in count if atime[a] == 0.0)
         relaxed_plan = sorted(count, key=lambda a: (atime[a], a))
-        return sum(count.values()) + len(broken), h_time, preferred, running_needed, relaxed_plan
+        return sum(count.values()) + len(broken) + threats, h_time, preferred, running_needed, relaxed_plan
+
+    def _threats(self, count, base, dur, ftime, sup, seen, goal_set) -> int:
+        """Numeric conditions true now that one relaxed-plan action's effect (at its shortest
+        duration) would make false while another relaxed-plan action (or the goal) needs them:
+        like goals an action deletes, each costs one more action to restore."""
+        lin, users = self.lin, {}
+        for s in count:
+            for p in self.pre[s]:
+                if p in lin:
+                    users.setdefault(p, set()).add(s)
+        out = 0.0
+        for c, (f, alpha, beta, op) in lin.items():
+            if c not in seen or ftime[c] != 0.0 or sup[c] != -1 or (c not in users and c not in goal_set):
+                continue
+            worst = 0.0  # the most harmful single change of f (in the condition's terms)
+            for a in count:
+                if not self.harm[a] or (c not in goal_set and users.get(c, set()) <= {a}):
+                    continue
+                d = dur[a][0] if a in dur else (self.dmin[a] or 0.001)
+                v = base[f]
+                for eop, ef, e in self.harm[a]:
+                    if ef == f:
+                        x = evaluate(e, base, d)
+                        v = v + x if eop == "increase" else v - x if eop == "decrease" else x
+                delta = beta * (v - base[f]) * (1 if op in (">=", ">") else -1)
+                worst = min(worst, delta)
+            if worst < 0:
+                margin = (alpha + beta * base[f]) * (1 if op in (">=", ">") else -1)
+                k = 1 + int(max(margin, 0.0) / -worst)  # harms it survives, plus one
+                out += 1.0 / k if k <= THREAT_DEPTH else 0.0
+        return out
+
+
+def _holds(op, v) -> bool:
+    return {">=": v >= -1e-9, ">": v > 1e-9, "<=": v <= 1e-9, "<": v < -1e-9}.get(op, abs(v) <= 1e-9)
 
 
 def linear_in(e, f: int, values, duration=math.nan):
