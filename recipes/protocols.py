@@ -347,7 +347,8 @@ def main(argv=None) -> int:
         if copies not in loaded:
             loaded[copies] = load(cfg, copies=copies)
         items = loaded[copies]
-        variant = "svm" if model_name == "svm" else ("lstm-single" if single else "lstm-multi")
+        arousal_only = [k for k, v in cfg["tasks"].items() if float(v) > 0] == ["arousal"]
+        variant = "svm" if model_name == "svm" else ("lstm-single" if arousal_only else "lstm-multi")
         name = f"{proto}-{corpus}-{variant}" if corpus else f"{proto}-{variant}"
         name += f"-{args.tag}" if args.tag else ""
         if proto == "loso":
