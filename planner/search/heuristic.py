@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import Counter
 
 from ..task import Task, evaluate, fluents_of, uses_duration
 
@@ -111,8 +112,24 @@ class RelaxedPlanHeuristic:
             self.conds[i - na] = c
         self.n_atoms = na
         self.n_facts = na + len(conds)
-        self.users += [[] for _ in conds]
-        for i, pre in enumerate(self.pre):
+        # preconditions shared by many actions (a mutex atom, a condition on every child) are
+        # counted once, as one fact reached when all of them are: ``fact_pre``; ``groups[j]`` is
+        # fact n_facts + j and is counted by pseudo-action len(pre) + j
+        n_act = self.n_actions = len(self.pre)
+        freq = Counter(f for pre in self.pre for f in pre)
+        common = {f for f, n in freq.items() if n >= max(16, n_act // 4)}
+        groups: dict[frozenset, int] = {}
+        self.fact_pre = []
+        for pre in self.pre:
+            shared = frozenset(pre) & common
+            if len(shared) < 2:
+                self.fact_pre.append(pre)
+                continue
+            v = groups.setdefault(shared, self.n_facts + len(groups))
+            self.fact_pre.append(tuple(f for f in pre if f not in shared) + (v,))
+        self.groups = list(groups)
+        self.users += [[] for _ in range(len(conds) + len(groups))]
+        for i, pre in enumerate(self.fact_pre + self.groups):
             for f in pre:
                 self.users[f].append(i)
         self.cond_by_fluent: dict[int, list[int]] = {}
@@ -154,7 +171,8 @@ class RelaxedPlanHeuristic:
                            if f in lin_fl and op in ("increase", "decrease", "assign"))
                      for a in task.actions]
 
-        self.need0 = [len(p) for p in self.pre]
+        self.need0 = [len(p) for p in self.fact_pre + self.groups]
+        self.n_facts += len(groups)
         # shortest duration of actions with constant bounds (the fast path of the exploration)
         self.dmin = [max(b[0], 0.001) if b is not None and b[0] <= b[1] and not self.num_eff[i] else None
                      for i, b in enumerate(self.dur_const)]
@@ -270,6 +288,7 @@ class RelaxedPlanHeuristic:
         goal = self.goal
         goal_set = set(goal)
         users, dmin, start_add, end_add, push = self.users, self.dmin, self.start_add, self.end_add, heapq.heappush
+        n_act, n_group0 = self.n_actions, self.n_facts - len(self.groups)
         rounds = 1
         while True:
             left = {g for g in goal_set if ftime[g] > 0.0}
@@ -284,6 +303,12 @@ class RelaxedPlanHeuristic:
                 for i in users[p]:
                     need[i] -= 1
                     if need[i] == 0:
+                        if i >= n_act:  # a shared group of preconditions is complete
+                            q = i - n_act + n_group0
+                            if t < ftime[q]:
+                                ftime[q] = t
+                                push(heap, (t, q))
+                            continue
                         d0 = dmin[i]
                         if d0 is None:
                             fire(i, t)
@@ -354,31 +379,38 @@ class RelaxedPlanHeuristic:
             for p in self.pre[s]:
                 if p in lin:
                     users.setdefault(p, set()).add(s)
-        out = 0.0
-        for c, (f, alpha, beta, op) in lin.items():
-            if c not in seen or ftime[c] != 0.0 or sup[c] != -1 or (c not in users and c not in goal_set):
+        changes: dict[int, list] = {}  # fluent -> (change, action) for each relaxed-plan action
+        for a in count:
+            if not self.harm[a]:
                 continue
-            worst = 0.0  # the most harmful single change of f (in the condition's terms)
-            for a in count:
-                if not self.harm[a] or (c not in goal_set and users.get(c, set()) <= {a}):
-                    continue
-                d = dur[a][0] if a in dur else (self.dmin[a] or 0.001)
-                v = base[f]
-                for eop, ef, e in self.harm[a]:
-                    if ef == f:
-                        x = evaluate(e, base, d)
-                        v = v + x if eop == "increase" else v - x if eop == "decrease" else x
-                delta = beta * (v - base[f]) * (1 if op in (">=", ">") else -1)
-                worst = min(worst, delta)
+            d = dur[a][0] if a in dur else (self.dmin[a] or 0.001)
+            new: dict[int, float] = {}
+            for eop, f, e in self.harm[a]:
+                x, v = evaluate(e, base, d), new.get(f, base[f])
+                new[f] = v + x if eop == "increase" else v - x if eop == "decrease" else x
+            for f, v in new.items():
+                if v != base[f]:
+                    changes.setdefault(f, []).append((v - base[f], a))
+        out = 0.0
+        for c in seen:
+            x = lin.get(c)
+            if x is None or ftime[c] != 0.0 or sup[c] != -1 or x[0] not in changes:
+                continue
+            f, alpha, beta, op = x
+            if c in goal_set:
+                sole = None
+            elif c in users:
+                sole = next(iter(users[c])) if len(users[c]) == 1 else None
+            else:
+                continue
+            sign = beta if op in (">=", ">") else -beta
+            # the most harmful single change by another action (in the condition's terms)
+            worst = min([sign * ch for ch, a in changes[f] if a != sole] + [0.0])
             if worst < 0:
                 margin = (alpha + beta * base[f]) * (1 if op in (">=", ">") else -1)
                 k = 1 + int(max(margin, 0.0) / -worst)  # harms it survives, plus one
                 out += 1.0 / k if k <= THREAT_DEPTH else 0.0
         return out
-
-
-def _holds(op, v) -> bool:
-    return {">=": v >= -1e-9, ">": v > 1e-9, "<=": v <= 1e-9, "<": v < -1e-9}.get(op, abs(v) <= 1e-9)
 
 
 def linear_in(e, f: int, values, duration=math.nan):
