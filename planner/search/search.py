@@ -270,7 +270,7 @@ class Searcher:
                     nxt.append((child, hc))
                 if _time.monotonic() > deadline:
                     return None
-            frontier = nxt
+            frontier = sorted(nxt, key=lambda x: x[1][0])  # most promising first
         return None
 
     def eager(self, root: Node, deadline: float, bound: float = INF):
