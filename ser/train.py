@@ -53,7 +53,8 @@ REPO = Path(__file__).resolve().parent.parent
 DEFAULTS: dict = {
     "data": {"train": [], "data_root": None, "val_fraction": 0.2, "exclude_speakers": []},
     "features": {"decimate": 4, "clip": 6.0},
-    "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0},
+    "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0,
+                      "stream_prior_frames": None},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
     "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
               "attention_dim": 64, "input_stats": False},
@@ -460,8 +461,7 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
                "world_size": world, "skipped_files": len(errors)}
     if val_idx:
         summary["validation"] = validation_report(model, inputs, items, val_idx, temperature)
-    norm = dict(cfg["normalization"])
-    norm["adapt"] = "speaker" if norm["mode"] == "speaker" else "none"
+    norm = deployed_normalization(cfg)
     if rank == 0:
         export(model, out_dir / "model.npz", prior, cfg["features"]["decimate"],
                cfg["features"]["clip"], temperature, norm,
@@ -474,9 +474,19 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
     return summary
 
 
+def deployed_normalization(cfg: dict) -> dict:
+    """The exported model's normalisation: ``stream_prior_frames``, when set, replaces
+    ``prior_frames`` (training's per-speaker prior) as the per-stream prior."""
+    norm = dict(cfg["normalization"])
+    stream_prior = norm.pop("stream_prior_frames", None)
+    if stream_prior is not None:
+        norm["prior_frames"] = float(stream_prior)
+    norm["adapt"] = "speaker" if norm["mode"] == "speaker" else "none"
+    return norm
+
+
 def runtime_of(model, prior: Stats, cfg: dict, temperature: float):
     """The numpy runtime for a freshly trained model (used by the protocol runners)."""
-    norm = dict(cfg["normalization"])
-    norm["adapt"] = "speaker" if norm["mode"] == "speaker" else "none"
+    norm = deployed_normalization(cfg)
     return to_runtime(model, prior, cfg["features"]["decimate"], cfg["features"]["clip"],
                       temperature, norm)

@@ -12,7 +12,8 @@ features:
   clip: 6.0
 normalization:
   mode: speaker            # unsupervised per-speaker z-norm (per stream in deployment)
-  prior_frames: 1000       # shrink small groups / young streams towards the global stats (stream protocol: 1000 beat 3000)
+  prior_frames: 3000       # training: shrink small speaker groups towards the global stats
+  stream_prior_frames: 1000  # exported per-stream prior (stream protocol: 1000 beat 3000)
   mean_weight: 1.0
 augment:
   copies: 1                # one perturbed copy per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
