@@ -230,7 +230,7 @@ class Searcher:
         while not self.is_goal(node):
             step = None
             for helpful_only in (True, False):
-                step = self._climb(node, h, deadline, helpful_only, max_plateau)
+                step = self._climb(node, h, deadline, helpful_only, max_plateau // 3 if helpful_only else max_plateau)
                 if step is not None:
                     break
             if step is None:  # a wide plateau: best-first search from here, then from the root
