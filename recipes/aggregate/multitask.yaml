@@ -1,6 +1,6 @@
 # Multi-task variant of train.yaml (arousal + valence + naturalness + gender heads).
-# Gave the "LSTM multi" rows of ser/assets/MODEL_CARD.md; not shipped, since the
-# arousal-only model generalised better across corpora in every protocol.
+# Gave the "LSTM multi" rows of ser/assets/MODEL_CARD.md (constant weights; worse than
+# arousal-only on LOCO). The shipped train.yaml uses smaller, decaying auxiliary weights.
 # Train:  ser-train recipes/aggregate/multitask.yaml
 data:
   train:

@@ -23,13 +23,17 @@ model:
   dropout: 0.3
   pooling: attention
   input_stats: true       # heads also see the utterance mean/std of the input (skip path)
-tasks:                     # arousal only: equal or better than multi-task in every protocol
-  arousal: 1.0             # measured (MODEL_CARD.md); multi-task weights: multitask.yaml
+tasks:                     # multi-task: LOCO mean over seeds 0,1 ties arousal-only (80.35 both)
+  arousal: 1.0
+  gender: 0.1
+  valence: 0.1
+  naturalness: 0.1
 train:
   epochs: 20
   batch_size: 32
   lr: 0.002
   patience: 4
+  aux_decay: 0.5           # auxiliary weights x0.5 per epoch (MODEL_CARD.md)
   seed: 0
   threads: 1
 output: runs/aggregate
