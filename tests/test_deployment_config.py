@@ -1,0 +1,32 @@
+"""What the shipped model and its recipe promise about deployment settings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+from ser.runtime import ArousalModel
+from ser.train import deployed_normalization
+
+RECIPE = Path(__file__).resolve().parent.parent / "recipes" / "aggregate" / "train.yaml"
+
+
+def test_stream_prior_replaces_the_training_prior_in_the_export():
+    cfg = {"normalization": {"mode": "speaker", "prior_frames": 3000, "stream_prior_frames": 1000}}
+    norm = deployed_normalization(cfg)
+    assert norm["prior_frames"] == 1000.0 and "stream_prior_frames" not in norm
+    assert norm["adapt"] == "speaker"
+    plain = deployed_normalization({"normalization": {"mode": "global", "prior_frames": 3000}})
+    assert plain["prior_frames"] == 3000 and plain["adapt"] == "none"
+
+
+def test_shipped_model_matches_its_recipe():
+    recipe = yaml.safe_load(RECIPE.read_text())
+    model = ArousalModel.load()
+    assert model.prior_frames == float(recipe["normalization"]["stream_prior_frames"])
+    assert model.hidden == recipe["model"]["hidden"] == 128
+    assert model.layers == recipe["model"]["layers"] == 2
+    assert model.classes == ("low", "high")
+    trained = {name for name, weight in recipe["tasks"].items() if weight > 0}
+    assert "arousal" in trained and trained <= set(model.heads)
