@@ -131,6 +131,8 @@ class StreamRecognizer:
         self.normalizer = self.model.normalizer()
         self._buffer = np.zeros(0, np.float32)
         self._buffer_start = 0  # stream sample index of _buffer[0]
+        self._partial_frame: int | None = None  # open utterance already classified in part
+        self._done_until = 0  # stream sample up to which that utterance is classified
         self.samples_seen = 0
         self.utterances = 0
 
@@ -160,31 +162,66 @@ class StreamRecognizer:
 
     def _finish(self, closed: list[Utterance], final: bool = False) -> list[UtteranceResult]:
         results = [r for u in closed for r in self._classify_utterance(u)]
+        if not final:
+            results += self._classify_long_open()
         self._trim(final)
         return results
 
+    def _windows(self, a: int, b: int, partial: bool) -> list[UtteranceResult]:
+        """Classify samples [a, b) in windows of ``max_utterance``; a short tail after
+        at least one window carries little evidence and is dropped."""
+        window = int(self.recognizer.max_utterance * audio.SR)
+        min_tail = self.recognizer.min_utterance * audio.SR
+        out = []
+        for i in range(a, b, window):
+            piece = self._buffer[i - self._buffer_start: min(b, i + window) - self._buffer_start]
+            if len(piece) < window and (partial or i > a) and len(piece) < min_tail:
+                break
+            out.append(self.classify(piece, i / audio.SR))
+        return out
+
     def _classify_utterance(self, u: Utterance) -> list[UtteranceResult]:
-        """Long utterances are classified in windows of at most ``max_utterance`` s."""
+        """A closed utterance; what an early window already classified is skipped."""
         a = int(round(u.start * audio.SR))
         b = int(round(u.end * audio.SR))
-        y = self._buffer[max(0, a - self._buffer_start): max(0, b - self._buffer_start)]
+        partial = self._partial_frame is not None and a == self._partial_frame * FRAME_SAMPLES
+        if partial:
+            a = self._done_until
+        self._partial_frame = None
+        return self._windows(max(a, self._buffer_start), b, partial)
+
+    def _classify_long_open(self) -> list[UtteranceResult]:
+        """An utterance that stays open (continuous speech or noise) is classified in
+        ``max_utterance`` windows as they fill, so memory does not grow with it; the
+        window boundaries are those :meth:`_classify_utterance` would use at its close."""
+        open_frame = self.segmenter.open_start_frame
+        if open_frame is None:
+            return []
+        if self._partial_frame != open_frame:
+            self._partial_frame, self._done_until = open_frame, open_frame * FRAME_SAMPLES
         window = int(self.recognizer.max_utterance * audio.SR)
+        # only windows the utterance surely covers: it ends at its last speech frame or later
+        speech_until = self.segmenter.open_end_frame * FRAME_SAMPLES
         out = []
-        for i in range(0, len(y), window):
-            piece = y[i:i + window]
-            if len(piece) < window and i > 0 and len(piece) < self.recognizer.min_utterance * audio.SR:
-                break  # a short tail of a long utterance carries little evidence
-            out.append(self.classify(piece, (a + i) / audio.SR))
+        while speech_until - self._done_until >= window:
+            out.append(self.classify(
+                self._buffer[self._done_until - self._buffer_start:
+                             self._done_until + window - self._buffer_start],
+                self._done_until / audio.SR))
+            self._done_until += window
+        if not out and self._done_until == open_frame * FRAME_SAMPLES:
+            self._partial_frame = None  # nothing classified early: a normal utterance so far
         return out
 
     def _trim(self, final: bool) -> None:
         """Drop audio that no open or future utterance can still need."""
         if final:
             keep_from = self.samples_seen
+        elif self._partial_frame is not None:
+            keep_from = self._done_until
         else:
             open_frame = self.segmenter.open_start_frame
-            decided = self.segmenter.frames_seen
-            first_needed = open_frame if open_frame is not None else decided
+            first_needed = open_frame if open_frame is not None else self.segmenter.frames_seen
             keep_from = first_needed * FRAME_SAMPLES
         drop = keep_from - self._buffer_start
         if drop > 0:

@@ -93,6 +93,12 @@ class StreamSegmenter:
         a recogniser keeps audio from here on and may drop what came before."""
         return self._start
 
+    @property
+    def open_end_frame(self) -> int | None:
+        """One past the last speech frame of the open utterance (None when none is):
+        the utterance will end there or later."""
+        return None if self._start is None else self._last + 1
+
 
 def segment(decisions: np.ndarray, frame_seconds: float = FRAME_SECONDS,
             min_silence: float = 0.5, min_utterance: float = 1.0) -> list[Utterance]:

@@ -96,3 +96,22 @@ def test_summary_shares():
                                    UtteranceResult(4, 5, "low", 0.2)])
     assert r.summary() == {"utterances": 3, "high_pct": 33.3, "low_pct": 66.7}
     assert FileResult("y.wav", 1.0).summary() == {"utterances": 0, "high_pct": 0.0, "low_pct": 0.0}
+
+
+def test_speech_that_never_pauses_is_classified_as_it_comes(corpora_root):
+    """Continuous speech (or noise the VAD calls speech) must not grow the buffer."""
+    rec = Recognizer.from_pretrained(max_utterance=3.0)
+    clips = sorted((corpora_root / "ravdess" / "Actor_05").glob("03-01-0[35]-02-*.flac"))
+    voiced = [audio.load(p)[int(0.9 * audio.SR):int(2.4 * audio.SR)] for p in clips]
+    y = np.concatenate(voiced * 2)  # 24 s of speech with few pauses of 0.5 s
+    stream = rec.stream()
+    before_flush, peak = [], 0.0
+    for i in range(0, len(y), 1600):
+        before_flush += stream.push(y[i:i + 1600])
+        peak = max(peak, stream.state["buffered_seconds"])
+    results = before_flush + stream.flush()
+    assert len(before_flush) >= 5, "windows come out while the speech goes on"
+    assert peak < 3.0 + 1.0
+    assert all(b.start >= a.end - 1e-6 for a, b in zip(results, results[1:]))
+    again = rec.recognize_array(y).utterances
+    assert [(u.start, u.end) for u in again] == [(u.start, u.end) for u in results]
