@@ -197,20 +197,17 @@ class StreamRecognizer:
         open_frame = self.segmenter.open_start_frame
         if open_frame is None:
             return []
-        if self._partial_frame != open_frame:
-            self._partial_frame, self._done_until = open_frame, open_frame * FRAME_SAMPLES
+        start = self._done_until if self._partial_frame == open_frame else open_frame * FRAME_SAMPLES
         window = int(self.recognizer.max_utterance * audio.SR)
         # only windows the utterance surely covers: it ends at its last speech frame or later
         speech_until = self.segmenter.open_end_frame * FRAME_SAMPLES
         out = []
-        while speech_until - self._done_until >= window:
-            out.append(self.classify(
-                self._buffer[self._done_until - self._buffer_start:
-                             self._done_until + window - self._buffer_start],
-                self._done_until / audio.SR))
-            self._done_until += window
-        if not out and self._done_until == open_frame * FRAME_SAMPLES:
-            self._partial_frame = None  # nothing classified early: a normal utterance so far
+        while speech_until - start >= window:
+            piece = self._buffer[start - self._buffer_start: start + window - self._buffer_start]
+            out.append(self.classify(piece, start / audio.SR))
+            start += window
+        if out:
+            self._partial_frame, self._done_until = open_frame, start
         return out
 
     def _trim(self, final: bool) -> None:
