@@ -7,6 +7,7 @@ Usage (from the repository root; features come from the shared cache)::
     python recipes/protocols.py loco --model lstm --single-task
     python recipes/protocols.py aggregate --model lstm --folds 5
     python recipes/protocols.py all          # everything below, results in runs/protocols/
+    python recipes/protocols.py ensemble --inputs runs/x-seed0.json runs/x-seed1.json
 
 Protocols:
 
@@ -20,6 +21,9 @@ Protocols:
   statistics primed by the global ones and updated utterance by utterance
   (``StreamRecognizer.classify``), for each ``--stream-priors`` value of
   ``prior_frames``; the batch (whole-speaker) LOCO score comes with it.
+- ``ensemble``: no training; averages the per-item P(high) that every result
+  file keeps (``predictions``) over several runs of one protocol (seeds,
+  variants) and reports the ensemble beside its members.
 - ``aggregate``: train-on-all, test-on-other-speakers: folds hold out a
   group of speakers of every corpus at once and train on all the rest of all
   three corpora (the paper's aggregated-corpora setting), reported per corpus.
@@ -169,7 +173,7 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
     """folds: list of (train_idx, test_idx); returns aggregated report over all test items
     (with ``stream_priors``, LSTM only: ``rep["stream"][prior_frames]`` reports too)."""
     cache: dict = {}
-    y_all, p_all, g_all = [], [], []
+    y_all, p_all, g_all, uid_all = [], [], [], []
     ps_all: dict = {pf: [] for pf in stream_priors}
     started = time.perf_counter()
     for n, (tr, te) in enumerate(folds, 1):
@@ -190,9 +194,16 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
         y_all += y
         p_all += list(p)
         g_all += [items[i].corpus for i in te]
+        uid_all += [items[i].uid for i in te]
     rep = ev.report(y_all, p_all, g_all)
+    # per-item P(high), so that runs (seeds, variants) can be ensembled afterwards
+    rep["predictions"] = {"uid": uid_all, "corpus": g_all, "y": [int(v) for v in y_all],
+                          "p": [round(float(v), 6) for v in p_all]}
     if stream_priors:
         rep["stream"] = {f"{pf:g}": ev.report(y_all, ps_all[pf], g_all) for pf in stream_priors}
+        for pf in stream_priors:
+            rep["stream"][f"{pf:g}"]["predictions"] = {
+                "uid": uid_all, "p": [round(float(v), 6) for v in ps_all[pf]]}
     rep["seconds"] = round(time.perf_counter() - started, 1)
     rep["folds"] = len(folds)
     return rep
@@ -305,9 +316,55 @@ def table(out_dir: Path) -> str:
     return "\n".join(lines)
 
 
+def _prediction_sets(record: dict) -> dict[str, dict]:
+    """Per-item predictions of a result file: {"" or "stream P": {corpus: {uid: (y, p)}}}."""
+    res = record["result"]
+    parts = [res[c] for c in CORPORA if c in res] if record["protocol"] in ("loco", "stream") \
+        else [res]
+    out: dict[str, dict] = {}
+    for part in parts:
+        pred = part.get("predictions")
+        if pred is None:
+            raise SystemExit("protocols: a result file without per-item predictions "
+                             "(written before 2026-12-12); rerun it")
+        y = dict(zip(pred["uid"], pred["y"]))
+        for uid, corpus, yv, pv in zip(pred["uid"], pred["corpus"], pred["y"], pred["p"]):
+            out.setdefault("", {}).setdefault(corpus, {})[uid] = (yv, pv)
+        for pf, sp in part.get("stream", {}).items():
+            for uid, corpus, pv in zip(sp["predictions"]["uid"], pred["corpus"],
+                                       sp["predictions"]["p"]):
+                out.setdefault(f"stream {pf}", {}).setdefault(corpus, {})[uid] = (y[uid], pv)
+    return out
+
+
+def ensemble(paths: list[Path]) -> str:
+    """Mean P(high) over result files of the same protocol (seeds, variants), per item."""
+    sets = [_prediction_sets(json.loads(Path(f).read_text())) for f in paths]
+    lines = []
+    for kind in sets[0]:
+        per = {}
+        for corpus in sorted(sets[0][kind]):
+            uids = sorted(sets[0][kind][corpus])
+            for s in sets[1:]:
+                if sorted(s.get(kind, {}).get(corpus, {})) != uids:
+                    raise SystemExit(f"protocols: {kind or 'batch'} {corpus}: the files do not "
+                                     "score the same items")
+            y = [sets[0][kind][corpus][u][0] for u in uids]
+            p = np.mean([[s[kind][corpus][u][1] for u in uids] for s in sets], axis=0)
+            single = [ev.report(y, [s[kind][corpus][u][1] for u in uids])["ua"] for s in sets]
+            per[corpus] = (ev.report(y, p)["ua"], single)
+        mean = np.mean([v[0] for v in per.values()])
+        singles = np.mean([v[1] for v in per.values()], axis=0)
+        text = " ".join(f"{c}={100 * v[0]:.1f}" for c, v in per.items())
+        lines.append(f"{(kind or 'batch') + f' ensemble of {len(sets)}':<28} mean UA {100 * mean:5.1f}"
+                     f"  {text}  (members {' '.join(f'{100 * v:.1f}' for v in singles)})")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="arousal evaluation protocols")
-    p.add_argument("protocol", choices=("loso", "loco", "stream", "aggregate", "all", "table"))
+    p.add_argument("protocol", choices=("loso", "loco", "stream", "aggregate", "all", "table",
+                                          "ensemble"))
     p.add_argument("--corpus", choices=CORPORA, help="for loso (default: each)")
     p.add_argument("--model", choices=("lstm", "svm"), default="lstm")
     p.add_argument("--single-task", action="store_true", help="arousal head only")
@@ -323,7 +380,14 @@ def main(argv=None) -> int:
                    help="prior_frames values scored by the stream protocol (comma-separated)")
     p.add_argument("--tag", default="", help="suffix of the result file name (variants)")
     p.add_argument("--out", default=str(REPO / "runs" / "protocols"))
+    p.add_argument("--inputs", nargs="+", default=[], metavar="RESULT.json",
+                   help="for ensemble: result files of one protocol whose P(high) are averaged")
     args = p.parse_args(argv)
+    if args.protocol == "ensemble":
+        if not args.inputs:
+            raise SystemExit("protocols: ensemble wants --inputs RESULT.json ...")
+        print(ensemble([Path(f) for f in args.inputs]))
+        return 0
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.protocol == "table":
