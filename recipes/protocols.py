@@ -85,28 +85,25 @@ def speaker_folds(speakers: list[str], k: int, seed: int = 0) -> list[list[str]]
 
 
 def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=()):
-    """P(high) for test items from an LSTM trained on train items (own val split).
+    """P(high) for test items from an LSTM (or ``train.ensemble`` members, averaged)
+    trained on train items, each member early-stopped on its own held-out speakers.
 
     With ``stream_priors`` also returns ``{prior_frames: P(high)}`` of the
     streaming protocol (:func:`stream_p_high`) on the same test items."""
     import torch
 
     from ser import train
-    from ser.normalize import fit as fit_stats
 
     torch.set_num_threads(int(cfg["train"]["threads"]))
-    sub = [items[i] for i in train_idx]
-    tr, va = train.speaker_split(sub, float(cfg["data"]["val_fraction"]), int(cfg["train"]["seed"]))
-    tr = [train_idx[i] for i in tr]
-    va = [train_idx[i] for i in va]
-    prior = fit_stats(items[i].x for i in tr if "#aug" not in items[i].group)
+    prior = train.pool_prior(items, train_idx)
     inputs = train.normalise_items(items, cfg, prior)
-    model, temperature, _ = train.fit(items, inputs, tr, va, cfg, progress=False)
-    logits = train._logits(model, inputs, list(test_idx))["arousal"]
-    p = torch.softmax(logits / temperature, 1)[:, 1].numpy()
+    members = train.fit_ensemble(items, inputs, list(train_idx), cfg, progress=False)
+    p = np.mean([torch.softmax(train._logits(m.model, inputs, list(test_idx))["arousal"]
+                               / m.temperature, 1)[:, 1].numpy() for m in members], axis=0)
     if not stream_priors:
         return p
-    runtime = train.runtime_of(model, prior, cfg, temperature)
+    runtime = train.runtime_of([m.model for m in members], prior, cfg,
+                               [m.temperature for m in members])
     return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
 
 

@@ -6,12 +6,15 @@ holding only numeric arrays and two string scalars, run by
 :class:`ser.runtime.ArousalModel` without torch. Its probabilities equal the
 torch model's within 1e-5 (``tests/test_runtime.py``).
 
-Arrays (float32 unless said; H = hidden size, D = input features, A = attention size):
+Arrays (float32 unless said; K = ensemble members, H = hidden size, D = input
+features, A = attention size). Every network array has the member axis K
+first (shapes below are per member); version ``/1`` files hold one network
+without that axis and a scalar temperature, and still load.
 
 ==========================  ==============  =============================================
 key                         shape           meaning
 ==========================  ==============  =============================================
-``format``                  () str          ``"ser-arousal-lstm/1"``
+``format``                  () str          ``"ser-arousal-lstm/2"``
 ``config``                  () str          JSON object, below
 ``norm.mean``               (D,) float64    global feature mean (the ``--adapt none`` statistics
                                             and the prior of per-stream/speaker statistics)
@@ -25,11 +28,11 @@ key                         shape           meaning
 ``head.{name}.b``           (C,)
 ==========================  ==============  =============================================
 
-``config`` keys: ``input_dim``, ``hidden``, ``layers``, ``pooling`` (``mean`` |
+``config`` keys: ``members`` (K), ``input_dim``, ``hidden``, ``layers``, ``pooling`` (``mean`` |
 ``attention``), ``input_stats`` (bool), ``decimate`` (frames of 10 ms averaged into one LSTM step),
-``clip`` (normalised features are clipped to +-clip), ``temperature`` (arousal
-logits are divided by it before the softmax: calibration on the validation
-split), ``heads`` (name -> list of class names, or 1 for a sigmoid score
+``clip`` (normalised features are clipped to +-clip), ``temperature`` (list of K:
+each member's arousal logits are divided by its own before the softmax,
+calibration on that member's validation speakers), ``heads`` (name -> list of class names, or 1 for a sigmoid score
 head; ``arousal`` is ``["low", "high"]``), ``feature_names`` and
 ``feature_version`` (must match :mod:`ser.features`), ``normalization``
 (``mode`` used in training, ``adapt`` default at inference, ``prior_frames``,
@@ -41,7 +44,8 @@ Forward pass: x = decimate(clip((features - mean) / std)), two LSTM layers
 softmax-weighted sum); with ``input_stats`` (config) the pooled vector is
 followed by the mean and sqrt(variance + 1e-6) of x over the utterance's
 steps (so head width is H + 2D); ``logits = W h + b`` per head; arousal probabilities are
-``softmax(logits / temperature)``.
+``softmax(logits / temperature)``. The model's probabilities are the mean over
+its K members (all members share ``norm.*`` and the input pipeline).
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ from ser.runtime import FORMAT, ArousalModel
 
 
 def model_arrays(model) -> dict[str, np.ndarray]:
-    """The weights of a MultiTaskLSTM as the export's float32 arrays."""
+    """The weights of one MultiTaskLSTM as the export's float32 arrays (no member axis)."""
     sd = {k: v.detach().cpu().numpy() for k, v in model.state_dict().items()}
     arrays: dict[str, np.ndarray] = {}
     for layer in range(model.layers):
@@ -74,9 +78,28 @@ def model_arrays(model) -> dict[str, np.ndarray]:
     return {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in arrays.items()}
 
 
-def build_config(model, stats: Stats, decimate: int, clip: float, temperature: float = 1.0,
+def _members(models, temperature) -> tuple[list, list[float]]:
+    models = list(models) if isinstance(models, (list, tuple)) else [models]
+    temps = np.asarray(temperature, float).reshape(-1)
+    if temps.size == 1:
+        temps = np.repeat(temps, len(models))
+    if temps.size != len(models):
+        raise ValueError(f"{temps.size} temperatures for {len(models)} members")
+    first = models[0]
+    for m in models[1:]:
+        if (m.input_dim, m.hidden, m.layers, m.pooling, m.tasks, m.input_stats) != \
+                (first.input_dim, first.hidden, first.layers, first.pooling, first.tasks,
+                 first.input_stats):
+            raise ValueError("ensemble members must share their architecture and heads")
+    return models, [float(t) for t in temps]
+
+
+def build_config(models, stats: Stats, decimate: int, clip: float, temperature=1.0,
                  normalization: dict | None = None, **extra) -> dict:
+    models, temps = _members(models, temperature)
+    model = models[0]
     config = {
+        "members": len(models),
         "input_dim": model.input_dim,
         "hidden": model.hidden,
         "layers": model.layers,
@@ -85,7 +108,7 @@ def build_config(model, stats: Stats, decimate: int, clip: float, temperature: f
         "input_stats": model.input_stats,
         "decimate": int(decimate),
         "clip": float(clip),
-        "temperature": float(temperature),
+        "temperature": temps,
         "heads": model.head_spec(),
         "feature_names": list(features.FEATURE_NAMES),
         "feature_version": features.VERSION,
@@ -96,25 +119,30 @@ def build_config(model, stats: Stats, decimate: int, clip: float, temperature: f
     return config
 
 
-def export(model, path: str | Path, stats: Stats, decimate: int, clip: float,
-           temperature: float = 1.0, normalization: dict | None = None, **extra) -> Path:
-    """Write ``model`` with its normalisation statistics to ``path`` (.npz)."""
-    path = Path(path)
-    config = build_config(model, stats, decimate, clip, temperature, normalization, **extra)
-    arrays = model_arrays(model)
+def _arrays(models, stats: Stats) -> dict[str, np.ndarray]:
+    models = list(models) if isinstance(models, (list, tuple)) else [models]
+    per = [model_arrays(m) for m in models]
+    arrays = {k: np.stack([a[k] for a in per]) for k in per[0]}
     arrays["norm.mean"] = np.asarray(stats.mean, np.float64)
     arrays["norm.std"] = np.asarray(stats.std, np.float64)
+    return arrays
+
+
+def export(models, path: str | Path, stats: Stats, decimate: int, clip: float,
+           temperature=1.0, normalization: dict | None = None, **extra) -> Path:
+    """Write ``models`` (one MultiTaskLSTM or a list: an ensemble, one temperature
+    each) with their shared normalisation statistics to ``path`` (.npz)."""
+    path = Path(path)
+    config = build_config(models, stats, decimate, clip, temperature, normalization, **extra)
+    arrays = _arrays(models, stats)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as fh:
         np.savez(fh, format=np.array(FORMAT), config=np.array(json.dumps(config)), **arrays)
     return path
 
 
-def to_runtime(model, stats: Stats, decimate: int, clip: float, temperature: float = 1.0,
+def to_runtime(models, stats: Stats, decimate: int, clip: float, temperature=1.0,
                normalization: dict | None = None) -> ArousalModel:
-    """The numpy runtime of ``model`` without a file (for validation inside training)."""
-    config = build_config(model, stats, decimate, clip, temperature, normalization)
-    arrays = model_arrays(model)
-    arrays["norm.mean"] = np.asarray(stats.mean, np.float64)
-    arrays["norm.std"] = np.asarray(stats.std, np.float64)
-    return ArousalModel(config, arrays)
+    """The numpy runtime of ``models`` without a file (for validation inside training)."""
+    config = build_config(models, stats, decimate, clip, temperature, normalization)
+    return ArousalModel(config, _arrays(models, stats))

@@ -6,6 +6,11 @@ documented there; ``allow_pickle=False``) and runs the same computation as
 groups of ``decimate`` frames into one LSTM step, two LSTM layers, masked
 pooling, heads, temperature-scaled softmax for arousal.
 
+A model may hold an ensemble of K such networks (same shapes, same input
+statistics; every weight array has a leading member axis). They run side by
+side in one set of batched matrix products, so K members cost about as many
+numpy calls as one, and their probabilities are averaged.
+
 Utterances are sorted by length and run in padded batches, so a 10-minute
 file of a few hundred utterances costs a few dozen matrix products per step.
 Padding sits after the last real step: a forward LSTM's real outputs do not
@@ -27,7 +32,8 @@ import numpy as np
 from ser.errors import InputError
 from ser.normalize import Stats, StreamNormalizer
 
-FORMAT = "ser-arousal-lstm/1"
+FORMAT = "ser-arousal-lstm/2"
+FORMATS = ("ser-arousal-lstm/1", FORMAT)  # /1: one network, arrays without the member axis
 DEFAULT_MODEL = Path(__file__).resolve().parent / "assets" / "arousal_default.npz"
 
 
@@ -73,8 +79,14 @@ class ArousalModel:
     def __init__(self, config: dict, weights: dict[str, np.ndarray], source: str = "<memory>"):
         self.config = config
         self.source = source
-        self.w = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()
-                  if not k.startswith("norm.")}
+        self.members = int(config.get("members", 0))
+        stacked = self.members > 0  # format /2; /1 holds one network without the member axis
+        self.members = max(self.members, 1)
+        self.w = {k: np.ascontiguousarray(v if stacked else v[None], dtype=np.float32)
+                  for k, v in weights.items() if not k.startswith("norm.")}
+        for k, v in self.w.items():
+            if v.shape[0] != self.members:
+                raise ValueError(f"{k} holds {v.shape[0]} members, config says {self.members}")
         self.stats = Stats(np.asarray(weights["norm.mean"], np.float64),
                            np.asarray(weights["norm.std"], np.float64),
                            float(config.get("norm_count", 0.0)))
@@ -83,7 +95,12 @@ class ArousalModel:
         self.pooling = config["pooling"]
         self.decimate = int(config["decimate"])
         self.clip = float(config["clip"])
-        self.temperature = float(config.get("temperature", 1.0))
+        t = np.asarray(config.get("temperature", 1.0), np.float32).reshape(-1)
+        if t.size == 1:
+            t = np.repeat(t, self.members)
+        if t.size != self.members:
+            raise ValueError(f"{t.size} temperatures for {self.members} members")
+        self.temperatures = t
         self.heads = dict(config["heads"])
         self.classes = tuple(self.heads["arousal"])
         norm = config.get("normalization", {})
@@ -102,7 +119,7 @@ class ArousalModel:
             raise InputError(path, "model file not found") from None
         except (ValueError, OSError, zipfile.BadZipFile) as exc:
             raise InputError(path, f"not a readable .npz model ({exc})") from None
-        if "format" not in arrays or str(arrays["format"]) != FORMAT:
+        if "format" not in arrays or str(arrays["format"]) not in FORMATS:
             raise InputError(path, f"not a {FORMAT} model")
         try:
             config = json.loads(str(arrays.pop("config")))
@@ -110,6 +127,11 @@ class ArousalModel:
             return cls(config, arrays, str(path))
         except (KeyError, ValueError, TypeError) as exc:
             raise InputError(path, f"model file is incomplete or inconsistent ({exc})") from None
+
+    @property
+    def temperature(self) -> float:
+        """The calibration temperature (of the first member, for an ensemble)."""
+        return float(self.temperatures[0])
 
     @property
     def feature_names(self) -> list[str]:
@@ -125,38 +147,40 @@ class ArousalModel:
     # -- forward -----------------------------------------------------------
 
     def _lstm(self, x: np.ndarray) -> np.ndarray:
-        """x (B, T, D) -> top-layer outputs (B, T, H)."""
+        """x (B, T, D) -> top-layer outputs (K, B, T, H), one row block per member."""
         b, t, _ = x.shape
         h_dim = self.hidden
-        out = x
+        out = x[None]
         for layer in range(self.layers):
-            w_ih = self.w[f"lstm.{layer}.w_ih"]
-            w_hh_t = self.w[f"lstm.{layer}.w_hh"].T.copy()
-            pre = out @ w_ih.T + self.w[f"lstm.{layer}.b"]
-            h = np.zeros((b, h_dim), np.float32)
-            c = np.zeros((b, h_dim), np.float32)
-            seq = np.empty((b, t, h_dim), np.float32)
+            w_ih_t = np.swapaxes(self.w[f"lstm.{layer}.w_ih"], 1, 2)[:, None]  # (K,1,D,4H)
+            w_hh_t = np.ascontiguousarray(np.swapaxes(self.w[f"lstm.{layer}.w_hh"], 1, 2))
+            pre = out @ w_ih_t + self.w[f"lstm.{layer}.b"][:, None, None]  # (K,B,T,4H)
+            h = np.zeros((self.members, b, h_dim), np.float32)
+            c = np.zeros((self.members, b, h_dim), np.float32)
+            seq = np.empty((self.members, b, t, h_dim), np.float32)
             for step in range(t):
-                g = pre[:, step] + h @ w_hh_t
-                i = _sigmoid(g[:, :h_dim])
-                f = _sigmoid(g[:, h_dim : 2 * h_dim])
-                cell = np.tanh(g[:, 2 * h_dim : 3 * h_dim])
-                o = _sigmoid(g[:, 3 * h_dim :])
+                g = pre[:, :, step] + h @ w_hh_t
+                i = _sigmoid(g[..., :h_dim])
+                f = _sigmoid(g[..., h_dim : 2 * h_dim])
+                cell = np.tanh(g[..., 2 * h_dim : 3 * h_dim])
+                o = _sigmoid(g[..., 3 * h_dim :])
                 c = f * c + i * cell
                 h = o * np.tanh(c)
-                seq[:, step] = h
+                seq[:, :, step] = h
             out = seq
         return out
 
     def _pool(self, h: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """h (K, B, T, H), mask (B, T) -> (K, B, H)."""
         if self.pooling == "mean":
-            m = mask[..., None].astype(np.float32)
-            return (h * m).sum(axis=1) / np.maximum(m.sum(axis=1), 1.0)
+            m = mask[None, ..., None].astype(np.float32)
+            return (h * m).sum(axis=2) / np.maximum(m.sum(axis=2), 1.0)
         if self.pooling == "attention":
-            e = np.tanh(h @ self.w["att.w"].T + self.w["att.b"]) @ self.w["att.v"]
-            e = np.where(mask, e, -np.inf)
+            proj = h @ np.swapaxes(self.w["att.w"], 1, 2)[:, None] + self.w["att.b"][:, None, None]
+            e = np.einsum("kbta,ka->kbt", np.tanh(proj), self.w["att.v"])
+            e = np.where(mask[None], e, -np.inf)
             a = _softmax(e)
-            return np.einsum("bt,bth->bh", a, h)
+            return np.einsum("kbt,kbth->kbh", a, h)
         raise ValueError(f"unknown pooling {self.pooling!r}")
 
     def forward(self, inputs: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
@@ -176,21 +200,25 @@ class ArousalModel:
             for row, i in enumerate(idx):
                 x[row, : lengths[row]] = inputs[i]
             mask = np.arange(lengths.max())[None, :] < lengths[:, None]
-            pooled = self._pool(self._lstm(x), mask)
+            pooled = self._pool(self._lstm(x), mask)  # (K, B, H)
             if self.config.get("input_stats"):
                 m = mask[..., None].astype(np.float32)
                 n = np.maximum(m.sum(axis=1), 1.0)
                 mean = (x * m).sum(axis=1) / n
                 var = (((x - mean[:, None]) * m) ** 2).sum(axis=1) / n
-                pooled = np.concatenate([pooled, mean, np.sqrt(var + 1e-6)], axis=1)
+                moments = np.concatenate([mean, np.sqrt(var + 1e-6)], axis=1)
+                pooled = np.concatenate(
+                    [pooled, np.broadcast_to(moments, (self.members, *moments.shape))], axis=2)
             for name, k in self.heads.items():
-                logits = pooled @ self.w[f"head.{name}.w"].T + self.w[f"head.{name}.b"]
+                logits = pooled @ np.swapaxes(self.w[f"head.{name}.w"], 1, 2) \
+                    + self.w[f"head.{name}.b"][:, None]
                 if name == "arousal":
-                    out[name][idx] = _softmax(logits / self.temperature)
+                    probs = _softmax(logits / self.temperatures[:, None, None])
                 elif isinstance(k, int):  # scalar score head (naturalness)
-                    out[name][idx] = _sigmoid(logits)
+                    probs = _sigmoid(logits)
                 else:
-                    out[name][idx] = _softmax(logits)
+                    probs = _softmax(logits)
+                out[name][idx] = probs.mean(axis=0)  # the ensemble's average
         return out
 
     def predict(self, features_list: Sequence[np.ndarray],

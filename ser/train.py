@@ -10,6 +10,9 @@ The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
   different microphone) and prepares the model input (:func:`ser.runtime.prepare`);
 - :func:`fit` trains with early stopping on a speaker-disjoint validation
   split, then fits a temperature on that split (calibration; ECE reported);
+- :func:`fit_ensemble` trains ``train.ensemble`` such members, each with its
+  own seed and its own validation speakers (seed noise is as large as the
+  differences between configurations; averaging members removes much of it);
 - :func:`run` is ``ser-train``: all of the above plus checkpoints
   (``torch.save`` of state_dicts), a JSON Lines log per epoch and the exported
   ``model.npz``. Under ``torchrun`` it trains with DistributedDataParallel
@@ -61,7 +64,7 @@ DEFAULTS: dict = {
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
-              "aux_decay": 1.0},
+              "aux_decay": 1.0, "ensemble": 1},
     "output": "runs/model",
 }
 
@@ -299,8 +302,10 @@ def _ddp():
 
 
 def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_idx: list[int],
-        cfg: dict, out_dir: Path | None = None, progress: bool = True, log=None):
-    """Train; return (best model, temperature, history). Early stopping on validation UA."""
+        cfg: dict, out_dir: Path | None = None, progress: bool = True, log=None,
+        member: int | None = None):
+    """Train; return (best model, temperature, history). Early stopping on validation UA.
+    ``member`` (ensemble index) is written into each log record."""
     t = cfg["train"]
     seed = int(t["seed"])
     torch.manual_seed(seed)
@@ -360,7 +365,8 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
             n_b += 1
             for k, v in parts.items():
                 parts_sum[k] = parts_sum.get(k, 0.0) + v
-        record = {"epoch": epoch, "train_loss": total / max(n_b, 1),
+        record = {**({"member": member} if member is not None else {}),
+                  "epoch": epoch, "train_loss": total / max(n_b, 1),
                   **{f"train_{k}": v / max(n_b, 1) for k, v in parts_sum.items()}}
         if val_idx:
             logits = _logits(model, inputs, val_idx)["arousal"]
@@ -406,6 +412,50 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
     return model, temperature, history
 
 
+@dataclass
+class Member:
+    """One trained network of an ensemble, with the speakers it was validated on."""
+
+    model: MultiTaskLSTM
+    temperature: float
+    history: list
+    train_idx: list[int]
+    val_idx: list[int]
+
+
+def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int], cfg: dict,
+                 out_dir: Path | None = None, progress: bool = True, log=None) -> list[Member]:
+    """Train ``train.ensemble`` members on ``pool_idx``. Member k uses seed ``seed + k``
+    for its initialisation, batch order and validation speakers (:func:`speaker_split`
+    of the pool), so members differ in which speakers stop and calibrate them, and
+    together use every speaker for training."""
+    k_members = int(cfg["train"].get("ensemble", 1))
+    if k_members < 1:
+        raise ValueError(f"train.ensemble must be >= 1, not {k_members}")
+    pool = [items[i] for i in pool_idx]
+    members = []
+    for k in range(k_members):
+        sub = copy.deepcopy(cfg)
+        sub["train"]["seed"] = int(cfg["train"]["seed"]) + k
+        tr, va = speaker_split(pool, float(cfg["data"]["val_fraction"]), sub["train"]["seed"])
+        tr = [pool_idx[i] for i in tr]
+        va = [pool_idx[i] for i in va]
+        member_dir = None
+        if out_dir is not None:
+            member_dir = out_dir if k_members == 1 else out_dir / f"member{k}"
+            member_dir.mkdir(parents=True, exist_ok=True)
+        model, temperature, history = fit(items, inputs, tr, va, sub, member_dir, progress, log,
+                                          member=k if k_members > 1 else None)
+        members.append(Member(model, temperature, history, tr, va))
+    return members
+
+
+def pool_prior(items: list[Item], idx) -> Stats:
+    """Global statistics of the clean (not augmented) items of idx: the normalisation
+    prior all members share (unsupervised, so validation speakers may take part)."""
+    return fit_stats(items[i].x for i in idx if "#aug" not in items[i].group)
+
+
 def validation_report(model, inputs, items, val_idx, temperature) -> dict:
     """Validation metrics with ECE before and after temperature scaling."""
     logits = _logits(model, inputs, val_idx)["arousal"]
@@ -444,27 +494,38 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
             print(f"ser-train: skipped {e}", file=sys.stderr)
     if not items:
         raise InputError(config_path or "config", "no readable labelled utterance")
-    train_idx, val_idx = speaker_split(items, float(cfg["data"]["val_fraction"]),
-                                       int(cfg["train"]["seed"]))
-    prior = fit_stats(items[i].x for i in train_idx if "#aug" not in items[i].group)
+    every = list(range(len(items)))
+    prior = pool_prior(items, every)
     inputs = normalise_items(items, cfg, prior)
     started = time.perf_counter()
     log = open(out_dir / "metrics.jsonl", "w", encoding="utf-8") if rank == 0 else None
     try:
-        model, temperature, history = fit(items, inputs, train_idx, val_idx, cfg, out_dir,
-                                          progress, log)
+        members = fit_ensemble(items, inputs, every, cfg, out_dir if rank == 0 else None,
+                               progress, log)
     finally:
         if log is not None:
             log.close()
-    summary = {"train_utterances": len(train_idx), "val_utterances": len(val_idx),
-               "epochs": len(history), "seconds": round(time.perf_counter() - started, 1),
+    summary = {"members": len(members), "train_utterances": len(members[0].train_idx),
+               "val_utterances": len(members[0].val_idx), "epochs": [len(m.history) for m in members],
+               "seconds": round(time.perf_counter() - started, 1),
                "world_size": world, "skipped_files": len(errors)}
-    if val_idx:
-        summary["validation"] = validation_report(model, inputs, items, val_idx, temperature)
+    if len(members) == 1:
+        summary["epochs"] = summary["epochs"][0]
+    reports = [validation_report(m.model, inputs, items, m.val_idx, m.temperature)
+               for m in members if m.val_idx]
+    if reports:
+        # each member on its own held-out speakers (the others may have trained on them)
+        summary["validation"] = reports[0] if len(reports) == 1 else {
+            "ua": float(np.mean([r["ua"] for r in reports])),
+            "wa": float(np.mean([r["wa"] for r in reports])),
+            "ece": float(np.mean([r["ece"] for r in reports])),
+            "ece_uncalibrated": float(np.mean([r["ece_uncalibrated"] for r in reports])),
+            "temperature": [r["temperature"] for r in reports], "members": reports}
     norm = deployed_normalization(cfg)
     if rank == 0:
-        export(model, out_dir / "model.npz", prior, cfg["features"]["decimate"],
-               cfg["features"]["clip"], temperature, norm,
+        export([m.model for m in members], out_dir / "model.npz", prior,
+               cfg["features"]["decimate"], cfg["features"]["clip"],
+               [m.temperature for m in members], norm,
                training={"config": cfg, **{k: v for k, v in summary.items() if k != "validation"}},
                metrics=summary.get("validation", {}))
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -485,8 +546,9 @@ def deployed_normalization(cfg: dict) -> dict:
     return norm
 
 
-def runtime_of(model, prior: Stats, cfg: dict, temperature: float):
-    """The numpy runtime for a freshly trained model (used by the protocol runners)."""
+def runtime_of(model, prior: Stats, cfg: dict, temperature):
+    """The numpy runtime for a freshly trained model or ensemble (a list of models,
+    one temperature each; used by the protocol runners)."""
     norm = deployed_normalization(cfg)
     return to_runtime(model, prior, cfg["features"]["decimate"], cfg["features"]["clip"],
                       temperature, norm)

@@ -100,3 +100,64 @@ def test_shipped_model_loads():
     p = rt.predict([F.extract(y)])
     assert p.shape == (1, 2) and np.isclose(p.sum(), 1.0, atol=1e-5)
     json.dumps(rt.config)
+
+
+def test_ensemble_is_the_mean_of_its_members(tmp_path):
+    rng = np.random.default_rng(2)
+    stats = Stats(rng.normal(size=D), rng.uniform(0.5, 2, size=D), 100.0)
+    models = []
+    for seed in (3, 4, 5):
+        torch.manual_seed(seed)
+        models.append(MultiTaskLSTM(D, pooling="attention", input_stats=True).eval())
+    temps = [0.8, 1.5, 2.5]
+    rt = ArousalModel.load(export(models, tmp_path / "e.npz", stats, 4, 6.0, temps))
+    assert rt.members == 3 and rt.config["temperature"] == temps
+    feats = [rng.normal(size=(n, D)).astype(np.float32) for n in (5, 90, 41)]
+    want = np.mean([torch_probs(m, feats, stats, 4, 6.0, t)[0] for m, t in zip(models, temps)],
+                   axis=0)
+    assert np.abs(rt.predict(feats) - want).max() < 1e-5
+    one = ArousalModel.load(export(models[1], tmp_path / "one.npz", stats, 4, 6.0, temps[1]))
+    assert not np.allclose(one.predict(feats), rt.predict(feats))
+    assert np.abs(one.predict(feats) - torch_probs(models[1], feats, stats, 4, 6.0, 1.5)[0]).max() < 1e-5
+
+
+def test_ensemble_members_must_share_their_shape(tmp_path):
+    stats = Stats(np.zeros(D), np.ones(D), 1.0)
+    a, b = MultiTaskLSTM(D), MultiTaskLSTM(D, hidden=64)
+    with pytest.raises(ValueError, match="architecture"):
+        export([a, b], tmp_path / "x.npz", stats, 4, 6.0)
+    with pytest.raises(ValueError, match="temperatures"):
+        export([a, a], tmp_path / "x.npz", stats, 4, 6.0, [1.0, 2.0, 3.0])
+
+
+def test_version_1_files_still_load(tmp_path):
+    """A /1 file: one network, arrays without the member axis, scalar temperature."""
+    from ser.export import _arrays, build_config
+
+    torch.manual_seed(6)
+    model = MultiTaskLSTM(D, tasks=("arousal",)).eval()
+    stats = Stats(np.zeros(D), np.ones(D), 1.0)
+    config = build_config(model, stats, 4, 6.0, 1.7)
+    del config["members"]
+    config["temperature"] = 1.7
+    arrays = {k: (v[0] if not k.startswith("norm.") else v) for k, v in _arrays(model, stats).items()}
+    path = tmp_path / "v1.npz"
+    np.savez(path, format=np.array("ser-arousal-lstm/1"), config=np.array(json.dumps(config)),
+             **arrays)
+    rt = ArousalModel.load(path)
+    f = [np.random.default_rng(3).normal(size=(60, D)).astype(np.float32)]
+    assert rt.members == 1 and rt.temperature == pytest.approx(1.7)
+    assert np.abs(rt.predict(f) - torch_probs(model, f, stats, 4, 6.0, 1.7)[0]).max() < 1e-5
+
+
+def test_member_count_that_disagrees_with_the_arrays_is_refused(tmp_path):
+    stats = Stats(np.zeros(D), np.ones(D), 1.0)
+    path = export([MultiTaskLSTM(D), MultiTaskLSTM(D)], tmp_path / "two.npz", stats, 4, 6.0)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    config = json.loads(str(arrays.pop("config")))
+    config["members"] = 3
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, config=np.array(json.dumps(config)), **arrays)
+    with pytest.raises(InputError, match="bad.npz.*members"):
+        ArousalModel.load(bad)

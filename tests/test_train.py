@@ -157,3 +157,22 @@ def test_tasks_in_config_replace_the_defaults(tmp_path):
     cfg.write_text("tasks: {arousal: 1.0}\n")
     assert train.load_config(cfg)["tasks"] == {"arousal": 1.0}
     assert set(train.load_config(None)["tasks"]) == {"arousal", "gender", "valence", "naturalness"}
+
+
+def test_ensemble_training_writes_one_model_of_k_members(tmp_path, corpus):
+    cfg = write_config(tmp_path, corpus, tmp_path / "e", epochs=3)
+    summary = train.run(cfg, {"train": {"ensemble": 2}}, progress=False)
+    assert summary["members"] == 2 and summary["epochs"] == [3, 3]
+    assert len(summary["validation"]["members"]) == 2
+    m = ArousalModel.load(tmp_path / "e/model.npz")
+    assert m.members == 2 and len(m.config["temperature"]) == 2
+    for k in (0, 1):
+        assert (tmp_path / f"e/member{k}/best.pt").exists()
+    members = {json.loads(line)["member"] for line in (tmp_path / "e/metrics.jsonl").open()}
+    assert members == {0, 1}
+    # member 0 is the single model of the same seed: same data, split and weights
+    single = train.run(write_config(tmp_path, corpus, tmp_path / "s", epochs=3), progress=False)
+    s = ArousalModel.load(tmp_path / "s/model.npz")
+    assert single["members"] == 1
+    assert np.array_equal(s.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][0])
+    assert not np.array_equal(m.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][1])
