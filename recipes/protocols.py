@@ -15,6 +15,8 @@ Protocols:
   leave-one-speaker-out; ``--folds K`` groups speakers into K folds
   (speaker-grouped K-fold: each speaker is tested exactly once, by a model that
   never heard them), used where one LSTM per speaker costs too much CPU.
+  ``--with-others`` trains each fold on the other corpora as well (the paper's
+  aggregated training; the held-out speakers stay unheard).
 - ``loco``: leave one corpus out: train on the other two, test on it.
 - ``stream``: LOCO trainings scored as deployment sees them: per held-out
   speaker, utterances in a fixed shuffled order, normalised with running
@@ -206,12 +208,15 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
     return rep
 
 
-def loso(items, corpus, model_name, cfg, k):
+def loso(items, corpus, model_name, cfg, k, with_others: bool = False):
+    """Speaker folds within ``corpus``; ``with_others`` adds every other corpus to
+    each fold's training set (aggregated corpora; the test speakers stay unheard)."""
     idx = [i for i, it in enumerate(items) if it.corpus == corpus]
+    others = [i for i, it in enumerate(items) if it.corpus != corpus] if with_others else []
     folds = []
     for held in speaker_folds([items[i].speaker for i in idx], k):
         held = set(held)
-        tr = [i for i in idx if items[i].speaker not in held]
+        tr = [i for i in idx if items[i].speaker not in held] + others
         te = [i for i in idx if items[i].speaker in held and "#aug" not in items[i].group]
         folds.append((tr, te))
     return _run_folds(items, folds, model_name, cfg, f"loso {corpus}")
@@ -369,6 +374,8 @@ def main(argv=None) -> int:
     p.add_argument("--folds", type=int, default=None,
                    help="speaker folds (0 = one per speaker); default: loso 0 for emodb/emovo, "
                         "6 for ravdess; aggregate 5")
+    p.add_argument("--with-others", action="store_true",
+                   help="loso: train each fold on the other corpora too (aggregated corpora)")
     p.add_argument("--epochs", type=int)
     p.add_argument("--copies", type=int, help="augmented copies (override the config)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
@@ -411,10 +418,11 @@ def main(argv=None) -> int:
         arousal_only = [k for k, v in cfg["tasks"].items() if float(v) > 0] == ["arousal"]
         variant = "svm" if model_name == "svm" else ("lstm-single" if arousal_only else "lstm-multi")
         name = f"{proto}-{corpus}-{variant}" if corpus else f"{proto}-{variant}"
+        name += "-with-others" if proto == "loso" and args.with_others else ""
         name += f"-{args.tag}" if args.tag else ""
         if proto == "loso":
             k = args.folds if args.folds is not None else (6 if corpus == "ravdess" else 0)
-            rep = loso(items, corpus, model_name, cfg, k)
+            rep = loso(items, corpus, model_name, cfg, k, args.with_others)
         elif proto == "loco":
             rep = loco(items, model_name, cfg)
         elif proto == "stream":
@@ -423,6 +431,7 @@ def main(argv=None) -> int:
         else:
             rep = aggregate(items, model_name, cfg, args.folds or 5)
         record = {"protocol": proto, "corpus": corpus, "model": variant, "config": args.config,
+                  "with_others": bool(args.with_others and proto == "loso"),
                   "epochs": cfg["train"]["epochs"], "copies": copies, "sets": args.set,
                   "tag": args.tag, "tasks": cfg["tasks"], "result": rep}
         (out_dir / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
