@@ -30,7 +30,9 @@ key                         shape           meaning
 
 ``config`` keys: ``members`` (K), ``input_dim``, ``hidden``, ``layers``, ``pooling`` (``mean`` |
 ``attention``), ``input_stats`` (bool), ``decimate`` (frames of 10 ms averaged into one LSTM step),
-``clip`` (normalised features are clipped to +-clip), ``temperature`` (list of K:
+``clip`` (normalised features are clipped to +-clip), ``trim_margin`` (null, or
+frames of 10 ms kept beyond the first and last active frame when the silence at
+an utterance's ends is trimmed, before normalisation: ``ser.runtime.trim_silence``), ``temperature`` (list of K:
 each member's arousal logits are divided by its own before the softmax,
 calibration on that member's validation speakers), ``heads`` (name -> list of class names, or 1 for a sigmoid score
 head; ``arousal`` is ``["low", "high"]``), ``feature_names`` and
@@ -39,7 +41,7 @@ head; ``arousal`` is ``["low", "high"]``), ``feature_names`` and
 ``mean_weight``, see :mod:`ser.normalize`), ``norm_count``, and free-form
 ``training`` / ``metrics`` / ``license`` entries for the record.
 
-Forward pass: x = decimate(clip((features - mean) / std)), two LSTM layers
+Forward pass: x = decimate(clip((trim(features) - mean) / std)), two LSTM layers
 (zero initial state), pooling over the utterance's steps (mean, or attention
 softmax-weighted sum); with ``input_stats`` (config) the pooled vector is
 followed by the mean and sqrt(variance + 1e-6) of x over the utterance's
@@ -95,7 +97,8 @@ def _members(models, temperature) -> tuple[list, list[float]]:
 
 
 def build_config(models, stats: Stats, decimate: int, clip: float, temperature=1.0,
-                 normalization: dict | None = None, **extra) -> dict:
+                 normalization: dict | None = None, trim_margin: int | None = None,
+                 **extra) -> dict:
     models, temps = _members(models, temperature)
     model = models[0]
     config = {
@@ -108,6 +111,7 @@ def build_config(models, stats: Stats, decimate: int, clip: float, temperature=1
         "input_stats": model.input_stats,
         "decimate": int(decimate),
         "clip": float(clip),
+        "trim_margin": None if trim_margin is None else int(trim_margin),
         "temperature": temps,
         "heads": model.head_spec(),
         "feature_names": list(features.FEATURE_NAMES),
@@ -129,11 +133,13 @@ def _arrays(models, stats: Stats) -> dict[str, np.ndarray]:
 
 
 def export(models, path: str | Path, stats: Stats, decimate: int, clip: float,
-           temperature=1.0, normalization: dict | None = None, **extra) -> Path:
+           temperature=1.0, normalization: dict | None = None, trim_margin: int | None = None,
+           **extra) -> Path:
     """Write ``models`` (one MultiTaskLSTM or a list: an ensemble, one temperature
     each) with their shared normalisation statistics to ``path`` (.npz)."""
     path = Path(path)
-    config = build_config(models, stats, decimate, clip, temperature, normalization, **extra)
+    config = build_config(models, stats, decimate, clip, temperature, normalization,
+                          trim_margin, **extra)
     arrays = _arrays(models, stats)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as fh:
@@ -142,7 +148,7 @@ def export(models, path: str | Path, stats: Stats, decimate: int, clip: float,
 
 
 def to_runtime(models, stats: Stats, decimate: int, clip: float, temperature=1.0,
-               normalization: dict | None = None) -> ArousalModel:
+               normalization: dict | None = None, trim_margin: int | None = None) -> ArousalModel:
     """The numpy runtime of ``models`` without a file (for validation inside training)."""
-    config = build_config(models, stats, decimate, clip, temperature, normalization)
+    config = build_config(models, stats, decimate, clip, temperature, normalization, trim_margin)
     return ArousalModel(config, _arrays(models, stats))

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ser.errors import InputError
-from ser.normalize import Stats, StreamNormalizer
+from ser.normalize import Stats, StreamNormalizer, active_mask
 
 FORMAT = "ser-arousal-lstm/2"
 FORMATS = ("ser-arousal-lstm/1", FORMAT)  # /1: one network, arrays without the member axis
@@ -51,10 +51,27 @@ def decimate(x: np.ndarray, factor: int) -> np.ndarray:
     return sums / counts[:, None]
 
 
-def prepare(features: np.ndarray, stats: Stats, decimate_by: int, clip: float) -> np.ndarray:
-    """Model input of one utterance: z-normalised, clipped to +-clip, decimated in time."""
+def trim_silence(features: np.ndarray, margin: int) -> np.ndarray:
+    """The frames from ``margin`` before the first active frame to ``margin`` after the
+    last (:func:`ser.normalize.active_mask`). Corpus files carry up to a second of
+    silence at each end, which the VAD segmenter cuts off in deployment; trimming
+    both alike keeps training and deployment inputs the same kind of thing."""
+    if len(features) == 0:
+        return features
+    active = np.flatnonzero(active_mask(features))
+    if len(active) == 0:
+        return features
+    return features[max(active[0] - margin, 0) : active[-1] + margin + 1]
+
+
+def prepare(features: np.ndarray, stats: Stats, decimate_by: int, clip: float,
+            trim_margin: int | None = None) -> np.ndarray:
+    """Model input of one utterance: silence at the ends trimmed (with ``trim_margin``
+    frames kept; None: no trimming), z-normalised, clipped to +-clip, decimated in time."""
     if features.ndim != 2 or features.shape[1] != len(stats.mean):
         raise ValueError(f"features of shape {features.shape}, model expects (n, {len(stats.mean)})")
+    if trim_margin is not None:
+        features = trim_silence(features, int(trim_margin))
     if len(features) == 0:
         features = np.zeros((1, features.shape[1]), dtype=np.float32)
         z = features
@@ -95,6 +112,8 @@ class ArousalModel:
         self.pooling = config["pooling"]
         self.decimate = int(config["decimate"])
         self.clip = float(config["clip"])
+        margin = config.get("trim_margin")
+        self.trim_margin = None if margin is None else int(margin)
         t = np.asarray(config.get("temperature", 1.0), np.float32).reshape(-1)
         if t.size == 1:
             t = np.repeat(t, self.members)
@@ -142,7 +161,7 @@ class ArousalModel:
         return StreamNormalizer(self.stats, self.prior_frames, self.mean_weight)
 
     def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
-        return prepare(features, stats or self.stats, self.decimate, self.clip)
+        return prepare(features, stats or self.stats, self.decimate, self.clip, self.trim_margin)
 
     # -- forward -----------------------------------------------------------
 

@@ -55,7 +55,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 DEFAULTS: dict = {
     "data": {"train": [], "data_root": None, "val_fraction": 0.2, "exclude_speakers": []},
-    "features": {"decimate": 4, "clip": 6.0},
+    "features": {"decimate": 4, "clip": 6.0, "trim_margin": None},
     "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0,
                       "stream_prior_frames": None},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
@@ -203,7 +203,8 @@ def normalise_items(items: list[Item], cfg: dict, prior: Stats) -> list[np.ndarr
                            mean_weight=norm["mean_weight"])
         per = [table[k] for k in keys]
     f = cfg["features"]
-    return [prepare(x, s, f["decimate"], f["clip"]) for x, s in zip(feats, per, strict=True)]
+    return [prepare(x, s, f["decimate"], f["clip"], f.get("trim_margin"))
+            for x, s in zip(feats, per, strict=True)]
 
 
 def speaker_split(items: list[Item], fraction: float, seed: int) -> tuple[list[int], list[int]]:
@@ -525,7 +526,7 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
     if rank == 0:
         export([m.model for m in members], out_dir / "model.npz", prior,
                cfg["features"]["decimate"], cfg["features"]["clip"],
-               [m.temperature for m in members], norm,
+               [m.temperature for m in members], norm, cfg["features"].get("trim_margin"),
                training={"config": cfg, **{k: v for k, v in summary.items() if k != "validation"}},
                metrics=summary.get("validation", {}))
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -551,4 +552,4 @@ def runtime_of(model, prior: Stats, cfg: dict, temperature):
     one temperature each; used by the protocol runners)."""
     norm = deployed_normalization(cfg)
     return to_runtime(model, prior, cfg["features"]["decimate"], cfg["features"]["clip"],
-                      temperature, norm)
+                      temperature, norm, cfg["features"].get("trim_margin"))

@@ -161,3 +161,34 @@ def test_member_count_that_disagrees_with_the_arrays_is_refused(tmp_path):
     np.savez(bad, config=np.array(json.dumps(config)), **arrays)
     with pytest.raises(InputError, match="bad.npz.*members"):
         ArousalModel.load(bad)
+
+
+def test_trim_silence_keeps_the_margin_around_speech():
+    from ser.runtime import trim_silence
+
+    energy = F.FEATURE_NAMES.index("log_energy")
+    x = np.zeros((100, D), np.float32)
+    x[:, energy] = -100.0  # silence
+    x[30:60, energy] = 0.0  # speech
+    assert len(trim_silence(x, 5)) == 40 and trim_silence(x, 5)[5, energy] == 0.0
+    assert len(trim_silence(x, 0)) == 30
+    assert len(trim_silence(x, 50)) == 100  # margin clipped at the ends
+    assert len(trim_silence(x[:0], 5)) == 0
+
+
+def test_trim_margin_travels_with_the_model(tmp_path):
+    torch.manual_seed(7)
+    model = MultiTaskLSTM(D, tasks=("arousal",), input_stats=True).eval()
+    stats = Stats(np.zeros(D), np.ones(D), 1.0)
+    rt = ArousalModel.load(export(model, tmp_path / "t.npz", stats, 4, 6.0, 1.0, trim_margin=10))
+    assert rt.trim_margin == 10
+    energy = F.FEATURE_NAMES.index("log_energy")
+    f = np.random.default_rng(4).normal(size=(200, D)).astype(np.float32)
+    f[:, energy] = 0.0
+    padded = f.copy()
+    padded[:60, energy] = padded[-60:, energy] = -100.0
+    core = padded[50:150]  # 10 frames of margin on each side of the speech
+    assert np.abs(rt.predict([padded]) - rt.predict([core])).max() < 1e-6
+    untrimmed = ArousalModel.load(export(model, tmp_path / "u.npz", stats, 4, 6.0, 1.0))
+    assert untrimmed.trim_margin is None
+    assert not np.allclose(untrimmed.predict([padded]), untrimmed.predict([core]))
