@@ -28,5 +28,7 @@ def test_shipped_model_matches_its_recipe():
     assert model.hidden == recipe["model"]["hidden"] == 128
     assert model.layers == recipe["model"]["layers"] == 2
     assert model.classes == ("low", "high")
+    assert model.members == int(recipe["train"].get("ensemble", 1))
+    assert len(model.temperatures) == model.members
     trained = {name for name, weight in recipe["tasks"].items() if weight > 0}
     assert "arousal" in trained and trained <= set(model.heads)

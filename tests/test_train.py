@@ -159,9 +159,11 @@ def test_tasks_in_config_replace_the_defaults(tmp_path):
     assert set(train.load_config(None)["tasks"]) == {"arousal", "gender", "valence", "naturalness"}
 
 
-def test_ensemble_training_writes_one_model_of_k_members(tmp_path, corpus):
+def test_ensemble_training_writes_one_model_of_k_members(tmp_path, corpus, capsys):
     cfg = write_config(tmp_path, corpus, tmp_path / "e", epochs=3)
-    summary = train.run(cfg, {"train": {"ensemble": 2}}, progress=False)
+    assert train_main([str(cfg), "--ensemble", "2", "--quiet"]) == 0
+    assert "validation, mean of 2 members: UA" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "e/summary.json").read_text())
     assert summary["members"] == 2 and summary["epochs"] == [3, 3]
     assert len(summary["validation"]["members"]) == 2
     m = ArousalModel.load(tmp_path / "e/model.npz")

@@ -34,6 +34,8 @@ train:
   lr: 0.002
   patience: 4
   aux_decay: 0.5           # auxiliary weights x0.5 per epoch (MODEL_CARD.md)
+  ensemble: 3              # members with seeds 0, 1, 2, each early-stopped on its own speakers;
+                           # probabilities averaged (LOCO: 84.1 against 81.1 for one member)
   seed: 0
   threads: 1
 output: runs/aggregate

@@ -2,7 +2,7 @@
 
 Writes into the config's ``output`` folder: ``metrics.jsonl`` (one JSON
 object per epoch), ``best.pt`` / ``last.pt`` (state_dicts; reload with
-``torch.load(..., weights_only=True)``), ``model.npz`` (the exported model,
+``torch.load(..., weights_only=True)``; in ``member{k}/`` for an ensemble), ``model.npz`` (the exported model,
 see :mod:`ser.export`) and ``summary.json``. Runs as is on one process, or
 under ``torchrun --nproc_per_node N`` (DistributedDataParallel).
 """
@@ -23,6 +23,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--output", help="override the config's output folder")
     p.add_argument("--epochs", type=int, help="override train.epochs")
     p.add_argument("--seed", type=int, help="override train.seed")
+    p.add_argument("--ensemble", type=int, help="override train.ensemble (members)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -35,20 +36,20 @@ def main(argv: list[str] | None = None) -> int:
     overrides: dict = {}
     if args.output:
         overrides["output"] = args.output
-    if args.epochs is not None or args.seed is not None:
-        overrides["train"] = {}
-        if args.epochs is not None:
-            overrides["train"]["epochs"] = args.epochs
-        if args.seed is not None:
-            overrides["train"]["seed"] = args.seed
+    for key in ("epochs", "seed", "ensemble"):
+        if getattr(args, key) is not None:
+            overrides.setdefault("train", {})[key] = getattr(args, key)
     summary = train.run(args.config, overrides, progress=not args.quiet)
     if os.environ.get("RANK", "0") == "0":
         print(json.dumps({k: v for k, v in summary.items() if k != "validation"}))
         val = summary.get("validation")
         if val:
-            print(f"validation: UA {100 * val['ua']:.1f} WA {100 * val['wa']:.1f} "
+            temps = val["temperature"] if isinstance(val["temperature"], list) \
+                else [val["temperature"]]
+            what = "validation" if len(temps) == 1 else f"validation, mean of {len(temps)} members"
+            print(f"{what}: UA {100 * val['ua']:.1f} WA {100 * val['wa']:.1f} "
                   f"ECE {val['ece_uncalibrated']:.3f} -> {val['ece']:.3f} "
-                  f"(temperature {val['temperature']:.2f})", file=sys.stderr)
+                  f"(temperature {' '.join(f'{t:.2f}' for t in temps)})", file=sys.stderr)
     return 0
 
 
