@@ -354,12 +354,14 @@ def ensemble(paths: list[Path]) -> str:
             y = [sets[0][kind][corpus][u][0] for u in uids]
             p = np.mean([[s[kind][corpus][u][1] for u in uids] for s in sets], axis=0)
             single = [ev.report(y, [s[kind][corpus][u][1] for u in uids])["ua"] for s in sets]
-            per[corpus] = (ev.report(y, p)["ua"], single)
+            rep = ev.report(y, p)
+            per[corpus] = (rep["ua"], single, rep["ece"])
         mean = np.mean([v[0] for v in per.values()])
         singles = np.mean([v[1] for v in per.values()], axis=0)
         text = " ".join(f"{c}={100 * v[0]:.1f}" for c, v in per.items())
         lines.append(f"{(kind or 'batch') + f' ensemble of {len(sets)}':<28} mean UA {100 * mean:5.1f}"
-                     f"  {text}  (members {' '.join(f'{100 * v:.1f}' for v in singles)})")
+                     f"  {text}  ECE {np.mean([v[2] for v in per.values()]):.3f}"
+                     f"  (members {' '.join(f'{100 * v:.1f}' for v in singles)})")
     return "\n".join(lines)
 
 

@@ -1,0 +1,40 @@
+"""recipes/protocols.py: the ensemble of saved per-item predictions."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+_spec = importlib.util.spec_from_file_location("protocols", REPO / "recipes" / "protocols.py")
+protocols = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(protocols)
+
+
+def _record(path: Path, p: list[float], uids=("a", "b", "c", "d")) -> Path:
+    pred = {"uid": list(uids), "corpus": ["emodb"] * 4, "y": [0, 0, 1, 1], "p": p}
+    path.write_text(json.dumps({"protocol": "loso", "result": {"predictions": pred}}))
+    return path
+
+
+def test_ensemble_averages_members_per_item(tmp_path):
+    # member 1 misses d, member 2 misses a; their mean gets all four right
+    a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45])
+    b = _record(tmp_path / "b.json", [0.55, 0.3, 0.8, 0.9])
+    line = protocols.ensemble([a, b])
+    assert line.startswith("batch ensemble of 2") and "mean UA 100.0" in line
+    assert "members 75.0 75.0" in line
+
+
+def test_ensemble_refuses_files_of_other_items(tmp_path):
+    a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45])
+    b = _record(tmp_path / "b.json", [0.2, 0.1, 0.9, 0.45], uids=("a", "b", "c", "z"))
+    with pytest.raises(SystemExit, match="same items"):
+        protocols.ensemble([a, b])
+    old = tmp_path / "old.json"
+    old.write_text(json.dumps({"protocol": "loso", "result": {"ua": 0.9}}))
+    with pytest.raises(SystemExit, match="without per-item predictions"):
+        protocols.ensemble([old])
