@@ -13,7 +13,7 @@ features:
 normalization:
   mode: speaker            # unsupervised per-speaker z-norm (per stream in deployment)
   prior_frames: 3000       # training: shrink small speaker groups towards the global stats
-  stream_prior_frames: 1000  # exported per-stream prior (stream protocol: 1000 beat 3000)
+  stream_prior_frames: 300   # exported per-stream prior (stream protocol: 300 >= 1000 in 6 of 6 runs, 3000 worst)
   mean_weight: 1.0
 augment:
   copies: 1                # one perturbed copy per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
