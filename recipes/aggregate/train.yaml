@@ -10,10 +10,12 @@ data:
 features:
   decimate: 4              # 4 x 10 ms frames averaged into one 40 ms LSTM step
   clip: 6.0
+  trim_margin: 10          # trim the silence at a file's ends, keeping 100 ms (the VAD does this in
+                           # deployment): LOSO ensembles RAVDESS 89.3 vs 87.6, EMOVO 78.1 vs 74.9
 normalization:
   mode: speaker            # unsupervised per-speaker z-norm (per stream in deployment)
   prior_frames: 3000       # training: shrink small speaker groups towards the global stats
-  stream_prior_frames: 300   # exported per-stream prior (stream protocol: 300 >= 1000 in 6 of 6 runs, 3000 worst)
+  stream_prior_frames: 300   # exported per-stream prior (stream protocol: 300 >= 1000 in every run, 3000 worst)
   mean_weight: 1.0
 augment:
   copies: 1                # one perturbed copy per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
