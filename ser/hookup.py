@@ -218,11 +218,13 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                 source_factory: Callable | None = None,
                 filter_config: FilterConfig | None = None,
                 meta: Mapping[str, object] | None = None,
-                observation_files: Mapping[str, str] | None = None) -> SessionResult:
+                observation_files: Mapping[str, str] | None = None,
+                should_stop: Callable[[], bool] | None = None) -> SessionResult:
     """Replay each child's microphone file through the recogniser into the planning loop.
 
     ``observation_files`` (child -> JSON Lines of observations) adds recorded
     sensors of any other kind (faces, pose) beside or instead of microphones.
+    ``should_stop`` is polled by the loop between happenings (a signal flag).
     """
     state = model.initial_state()
     observation_files = dict(observation_files or {})
@@ -259,6 +261,7 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                             filter_config=filter_config)
                for child, path in sorted(mics.items())] + others
     log = log or EventLog()
-    loop = Loop(model, make_clock(speed), log, sensors, config, specs, meta=meta)
+    loop = Loop(model, make_clock(speed), log, sensors, config, specs, meta=meta,
+                should_stop=should_stop)
     summary = loop.run()
     return SessionResult(summary, summary["children"], loop, log)

@@ -260,6 +260,18 @@ def test_interrupt_keeps_the_log_complete_and_returns_a_summary(tmp_path):
     assert len(path.read_text().splitlines()) == len(events)
 
 
+def test_a_stop_request_ends_the_loop_at_its_next_step():
+    """The CLI's signal handler only sets a flag; the loop checks it between happenings."""
+    sensor = ScriptedSensor("c1", [obs(1.0, "c1", 0.5)], end=100.0)
+    log = EventLog()
+    loop = Loop(ToyModel(), SimClock(), log, [sensor], LoopConfig(),
+                should_stop=lambda: loop.now >= 5.0)
+    summary = loop.run()
+    assert summary["interrupted"] and not summary["completed"]
+    assert [e["type"] for e in log.events][-2:] == ["interrupted", "summary"]
+    assert 5.0 <= log.events[-1]["t"] < 6.0
+
+
 def test_same_inputs_give_the_same_log_bytes(tmp_path):
     texts = []
     for name in ("a", "b"):

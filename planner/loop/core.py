@@ -15,7 +15,10 @@ the believed state with the actions still running, when
 
 Everything goes to the event log as it happens; :meth:`Loop.run` ends when the
 goal holds and nothing is running, at ``max_time``, or on Ctrl-C / SIGTERM
-(raised as KeyboardInterrupt), and returns the summary in every case.
+(a KeyboardInterrupt, or ``should_stop()`` turning true: a signal handler
+that only sets a flag, which the loop checks between happenings, cannot be
+swallowed the way an exception raised at an arbitrary point in library code
+can), and returns the summary in every case.
 """
 
 from __future__ import annotations
@@ -55,8 +58,9 @@ class Loop:
 
     def __init__(self, model: Model, clock, log: EventLog, sensors: Sequence[Sensor] = (),
                  config: LoopConfig | None = None, failures: Sequence[FailureSpec] = (),
-                 meta: dict | None = None):
+                 meta: dict | None = None, should_stop=None):
         self.model = model
+        self.should_stop = should_stop or (lambda: False)
         self.meta = dict(meta or {})
         self.clock = clock
         self.log = log
@@ -131,6 +135,8 @@ class Loop:
             self._replan(0.0, "initial")
             self._drain(0.0)
             while self.completed_at is None:
+                if self.should_stop():
+                    raise KeyboardInterrupt
                 t_next = self._next_time()
                 if t_next is None or t_next > self.config.max_time:
                     self.log.emit(self.now, "stopped", why="nothing left to do"

@@ -140,8 +140,20 @@ def print_summary(summary: dict, out=None) -> None:
               file=out)
 
 
-def _sigterm(signum, frame):
-    raise KeyboardInterrupt
+class _StopFlag:
+    """SIGINT / SIGTERM handler: the first signal asks the loop to stop at its next
+    step (a flag, so it cannot be lost inside library code); a second one raises."""
+
+    def __init__(self):
+        self.requested = False
+
+    def __call__(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __bool__(self) -> bool:
+        return self.requested
 
 
 @cli_guard(COMMAND)
@@ -173,7 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     log = EventLog(args.log, timing=args.timing)
     if not args.quiet:
         log.subscribe(_narrate)
-    previous = signal.signal(signal.SIGTERM, _sigterm)
+    stop = _StopFlag()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         result = hookup.run_session(
             model, mics, speed=args.speed, log=log, failures=args.fail,
@@ -182,9 +195,11 @@ def main(argv: list[str] | None = None) -> int:
                               max_time=args.max_time),
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
                   "mics": {c: Path(p).name for c, p in sorted(mics.items())},
-                  "speed": args.speed, "chunk": args.chunk})
+                  "speed": args.speed, "chunk": args.chunk},
+            should_stop=stop.__bool__)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         log.close()
     print_summary(result.summary)
     if args.plot:
