@@ -32,3 +32,15 @@ def test_shipped_model_matches_its_recipe():
     assert len(model.temperatures) == model.members
     trained = {name for name, weight in recipe["tasks"].items() if weight > 0}
     assert "arousal" in trained and trained <= set(model.heads)
+
+
+def test_single_corpus_recipes_train_what_the_aggregate_recipe_trains():
+    """Their headers promise the aggregate recipe's model and features."""
+    from ser.train import load_config
+
+    base = load_config(RECIPE)
+    for corpus in ("ravdess", "emodb", "emovo"):
+        cfg = load_config(RECIPE.parent.parent / corpus / "train.yaml")
+        for section in ("features", "normalization", "augment", "model", "tasks", "train"):
+            assert cfg[section] == base[section], (corpus, section)
+        assert cfg["data"]["train"] == [f"data_manifests/{corpus}.jsonl"]
