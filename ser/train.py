@@ -57,7 +57,7 @@ DEFAULTS: dict = {
     "data": {"train": [], "data_root": None, "val_fraction": 0.2, "exclude_speakers": []},
     "features": {"decimate": 4, "clip": 6.0, "trim_margin": None},
     "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0,
-                      "stream_prior_frames": None, "stream_like_copies": False},
+                      "stream_prior_frames": None},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
     "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
               "attention_dim": 64, "input_stats": False},
@@ -202,37 +202,9 @@ def normalise_items(items: list[Item], cfg: dict, prior: Stats) -> list[np.ndarr
         table = fit_groups(feats, keys, prior=prior, prior_frames=norm["prior_frames"],
                            mean_weight=norm["mean_weight"])
         per = [table[k] for k in keys]
-        if norm.get("stream_like_copies") and mode == "speaker":
-            per = _stream_like_copies(items, per, norm, prior)
     f = cfg["features"]
     return [prepare(x, s, f["decimate"], f["clip"], f.get("trim_margin"))
             for x, s in zip(feats, per, strict=True)]
-
-
-def _stream_like_copies(items: list[Item], per: list[Stats], norm: dict, prior: Stats,
-                        seed: int = 0) -> list[Stats]:
-    """Augmented copies normalised as a young stream would be: with the statistics of the
-    file itself plus a random subset of its group's other files (0 to all of them), shrunk
-    with the stream prior (a stream updates its statistics before it classifies).
-    A stream's statistics depend on what the child has said so far, so its class mix
-    varies; training on such statistics teaches the network not to lean on the offset."""
-    rng = np.random.default_rng(seed)
-    prior_frames = norm.get("stream_prior_frames") or norm["prior_frames"]
-    groups: dict[str, list[int]] = {}
-    for i, it in enumerate(items):
-        if "#aug" in it.group:
-            groups.setdefault(it.group, []).append(i)
-    out = list(per)
-    for g in sorted(groups):
-        members = groups[g]
-        for i in members:
-            others = [j for j in members if j != i]
-            chosen = [i, *rng.choice(others, size=int(rng.integers(0, len(others) + 1)),
-                                     replace=False)]
-            out[i] = fit_groups([items[j].x for j in chosen], [g] * len(chosen), prior=prior,
-                                prior_frames=prior_frames,
-                                mean_weight=norm["mean_weight"])[g]
-    return out
 
 
 def speaker_split(items: list[Item], fraction: float, seed: int) -> tuple[list[int], list[int]]:

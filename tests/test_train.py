@@ -178,20 +178,3 @@ def test_ensemble_training_writes_one_model_of_k_members(tmp_path, corpus, capsy
     assert single["members"] == 1
     assert np.array_equal(s.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][0])
     assert not np.array_equal(m.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][1])
-
-
-def test_stream_like_copies_change_only_the_augmented_copies(corpus):
-    rows = train.read_manifests([corpus])
-    cfg = train.load_config(None, {"augment": {"copies": 1}})
-    items, _ = train.load_items(rows, cfg)
-    prior = train.pool_prior(items, range(len(items)))
-    plain = train.normalise_items(items, cfg, prior)
-    cfg["normalization"]["stream_like_copies"] = True
-    streamed = train.normalise_items(items, cfg, prior)
-    again = train.normalise_items(items, cfg, prior)
-    aug = [i for i, it in enumerate(items) if "#aug" in it.group]
-    clean = [i for i, it in enumerate(items) if "#aug" not in it.group]
-    assert aug and clean
-    assert all(np.array_equal(plain[i], streamed[i]) for i in clean)
-    assert any(not np.allclose(plain[i], streamed[i]) for i in aug)
-    assert all(np.array_equal(streamed[i], again[i]) for i in range(len(items)))
