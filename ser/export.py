@@ -80,8 +80,13 @@ def model_arrays(model) -> dict[str, np.ndarray]:
     return {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in arrays.items()}
 
 
+def _as_list(models) -> list:
+    """One model, or a list of ensemble members, as a list."""
+    return list(models) if isinstance(models, (list, tuple)) else [models]
+
+
 def _members(models, temperature) -> tuple[list, list[float]]:
-    models = list(models) if isinstance(models, (list, tuple)) else [models]
+    models = _as_list(models)
     temps = np.asarray(temperature, float).reshape(-1)
     if temps.size == 1:
         temps = np.repeat(temps, len(models))
@@ -124,8 +129,7 @@ def build_config(models, stats: Stats, decimate: int, clip: float, temperature=1
 
 
 def _arrays(models, stats: Stats) -> dict[str, np.ndarray]:
-    models = list(models) if isinstance(models, (list, tuple)) else [models]
-    per = [model_arrays(m) for m in models]
+    per = [model_arrays(m) for m in _as_list(models)]
     arrays = {k: np.stack([a[k] for a in per]) for k in per[0]}
     arrays["norm.mean"] = np.asarray(stats.mean, np.float64)
     arrays["norm.std"] = np.asarray(stats.std, np.float64)
