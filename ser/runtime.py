@@ -56,10 +56,8 @@ def trim_silence(features: np.ndarray, margin: int) -> np.ndarray:
     last (:func:`ser.normalize.active_mask`). Corpus files carry up to a second of
     silence at each end, which the VAD segmenter cuts off in deployment; trimming
     both alike keeps training and deployment inputs the same kind of thing."""
-    if len(features) == 0:
-        return features
     active = np.flatnonzero(active_mask(features))
-    if len(active) == 0:
+    if len(active) == 0:  # no frame at all, or none loud enough
         return features
     return features[max(active[0] - margin, 0) : active[-1] + margin + 1]
 
@@ -122,6 +120,9 @@ class ArousalModel:
         self.temperatures = t
         self.heads = dict(config["heads"])
         self.classes = tuple(self.heads["arousal"])
+        # weights laid out once for the batched products of forward(): (K, in, out)
+        self._t = {k: np.ascontiguousarray(np.swapaxes(v, 1, 2))
+                   for k, v in self.w.items() if v.ndim == 3}
         norm = config.get("normalization", {})
         self.prior_frames = float(norm.get("prior_frames", 3000.0))
         self.mean_weight = float(norm.get("mean_weight", 1.0))
@@ -171,8 +172,8 @@ class ArousalModel:
         h_dim = self.hidden
         out = x[None]
         for layer in range(self.layers):
-            w_ih_t = np.swapaxes(self.w[f"lstm.{layer}.w_ih"], 1, 2)[:, None]  # (K,1,D,4H)
-            w_hh_t = np.ascontiguousarray(np.swapaxes(self.w[f"lstm.{layer}.w_hh"], 1, 2))
+            w_ih_t = self._t[f"lstm.{layer}.w_ih"][:, None]  # (K,1,D,4H)
+            w_hh_t = self._t[f"lstm.{layer}.w_hh"]
             pre = out @ w_ih_t + self.w[f"lstm.{layer}.b"][:, None, None]  # (K,B,T,4H)
             h = np.zeros((self.members, b, h_dim), np.float32)
             c = np.zeros((self.members, b, h_dim), np.float32)
@@ -195,7 +196,7 @@ class ArousalModel:
             m = mask[None, ..., None].astype(np.float32)
             return (h * m).sum(axis=2) / np.maximum(m.sum(axis=2), 1.0)
         if self.pooling == "attention":
-            proj = h @ np.swapaxes(self.w["att.w"], 1, 2)[:, None] + self.w["att.b"][:, None, None]
+            proj = h @ self._t["att.w"][:, None] + self.w["att.b"][:, None, None]
             e = np.einsum("kbta,ka->kbt", np.tanh(proj), self.w["att.v"])
             e = np.where(mask[None], e, -np.inf)
             a = _softmax(e)
@@ -229,8 +230,7 @@ class ArousalModel:
                 pooled = np.concatenate(
                     [pooled, np.broadcast_to(moments, (self.members, *moments.shape))], axis=2)
             for name, k in self.heads.items():
-                logits = pooled @ np.swapaxes(self.w[f"head.{name}.w"], 1, 2) \
-                    + self.w[f"head.{name}.b"][:, None]
+                logits = pooled @ self._t[f"head.{name}.w"] + self.w[f"head.{name}.b"][:, None]
                 if name == "arousal":
                     probs = _softmax(logits / self.temperatures[:, None, None])
                 elif isinstance(k, int):  # scalar score head (naturalness)

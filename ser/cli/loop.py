@@ -152,9 +152,6 @@ class _StopFlag:
             raise KeyboardInterrupt
         self.requested = True
 
-    def __bool__(self) -> bool:
-        return self.requested
-
 
 @cli_guard(COMMAND)
 def main(argv: list[str] | None = None) -> int:
@@ -196,7 +193,7 @@ def main(argv: list[str] | None = None) -> int:
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
                   "mics": {c: Path(p).name for c, p in sorted(mics.items())},
                   "speed": args.speed, "chunk": args.chunk},
-            should_stop=stop.__bool__)
+            should_stop=lambda: stop.requested)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
