@@ -12,7 +12,9 @@ Metrics (binary arousal, classes low/high):
 over every file of a manifest that carries an arousal label, each file one
 utterance. ``adapt="speaker"`` normalises each speaker's files with that
 speaker's own unsupervised statistics (grouped on the ``speaker`` column,
-shrunk towards the model's global statistics); ``none`` uses the global ones.
+shrunk towards the model's global statistics); rows without a speaker are
+grouped by their corpus (the ``corpus`` column, else the manifest), since one
+file's own statistics would erase its arousal; ``none`` uses the global ones.
 Unreadable files are reported and skipped, never silently.
 """
 
@@ -116,6 +118,7 @@ class Evaluation:
     result: dict
     failures: list[str] = field(default_factory=list)
     skipped_unlabelled: int = 0
+    grouped_by_corpus: int = 0  # rows without a speaker, normalised with their corpus
 
 
 def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
@@ -140,8 +143,11 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
     keep = [i for i, f in enumerate(feats) if f is not None]
     feats = [feats[i] for i in keep]
     labelled = [labelled[i] for i in keep]
+    corpora = [r.get("corpus") or Path(manifest).stem for r in labelled]
+    no_speaker = 0
     if adapt == "speaker" and feats:
-        speakers = [r.get("speaker") or f"file:{r['path']}" for r in labelled]
+        speakers = [r.get("speaker") or f"corpus:{c}" for r, c in zip(labelled, corpora)]
+        no_speaker = sum(not r.get("speaker") for r in labelled)
         table = fit_groups(feats, speakers, prior=model.stats, prior_frames=model.prior_frames,
                            mean_weight=model.mean_weight)
         stats = [table[s] for s in speakers]
@@ -149,6 +155,5 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
         stats = None
     p_high = model.p_high(feats, stats) if feats else np.zeros(0)
     y = [CLASSES.index(r["arousal"]) for r in labelled]
-    corpora = [r.get("corpus") or Path(manifest).stem for r in labelled]
     result = report(y, p_high, corpora)
-    return Evaluation(result, failures, skipped)
+    return Evaluation(result, failures, skipped, no_speaker)

@@ -88,3 +88,25 @@ def test_shipped_model_on_real_emodb_sample(corpora_root, tmp_path, monkeypatch)
     result = ev.evaluate_manifest(sample, data_root=corpora_root)
     assert not result.failures
     assert result.result["n"] == len(rows) and result.result["ua"] > 0.8
+
+
+def test_rows_without_speaker_are_normalised_with_their_corpus(tmp_path, monkeypatch):
+    """One file's own statistics would erase its arousal: a missing speaker falls
+    back to the corpus (the column, else the manifest), never to the file."""
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    for i, (f0, amp) in enumerate([(300, 0.5), (220, 0.3), (120, 0.05), (150, 0.1)]):
+        sf.write(tmp_path / f"{i}.wav", _tone(f0, amp, 1.2), 16000)
+    labels = ["high", "high", "low", "low"]
+    bare = tmp_path / "bare.csv"
+    bare.write_text("path,arousal\n" + "".join(f"{i}.wav,{a}\n" for i, a in enumerate(labels)))
+    grouped = tmp_path / "grouped.csv"
+    grouped.write_text("path,arousal,speaker\n"
+                       + "".join(f"{i}.wav,{a},all\n" for i, a in enumerate(labels)))
+    per_file = tmp_path / "per_file.csv"
+    per_file.write_text("path,arousal,speaker\n"
+                        + "".join(f"{i}.wav,{a},s{i}\n" for i, a in enumerate(labels)))
+    got = ev.evaluate_manifest(bare)
+    assert got.grouped_by_corpus == 4
+    assert got.result["ece"] == pytest.approx(ev.evaluate_manifest(grouped).result["ece"])
+    assert got.result["ece"] != pytest.approx(ev.evaluate_manifest(per_file).result["ece"])
+    assert ev.evaluate_manifest(grouped).grouped_by_corpus == 0

@@ -3,8 +3,8 @@
 MANIFEST is JSON Lines or CSV with at least ``path`` and ``arousal``
 (high/low; other values are skipped) and optionally ``speaker`` and
 ``corpus``. Each file is one utterance. ``--adapt speaker`` normalises each
-speaker's files with that speaker's statistics (unsupervised); ``none`` uses
-the model's global statistics. Unreadable files are reported on stderr and
+speaker's files with that speaker's statistics (unsupervised; rows without a
+speaker with their corpus's); ``none`` uses the model's global statistics. Unreadable files are reported on stderr and
 skipped; the exit status is then non-zero.
 """
 
@@ -48,13 +48,17 @@ def main(argv: list[str] | None = None) -> int:
         out = {k: r[k] for k in keep}
         out["per_corpus"] = {c: {k: v[k] for k in keep} for c, v in r.get("per_corpus", {}).items()}
         out.update(adapt=adapt, failed=len(result.failures),
-                   skipped_unlabelled=result.skipped_unlabelled)
+                   skipped_unlabelled=result.skipped_unlabelled,
+                   grouped_by_corpus=result.grouped_by_corpus)
         print(json.dumps(out))
     else:
         print(f"model: {model.source}  adapt: {adapt}")
         print(format_report(r))
         if result.skipped_unlabelled:
             print(f"skipped {result.skipped_unlabelled} rows without a high/low arousal label")
+        if result.grouped_by_corpus:
+            print(f"{result.grouped_by_corpus} rows without a speaker were normalised with "
+                  "their corpus's statistics")
     if result.failures:
         print(f"ser-eval: {len(result.failures)} file(s) could not be read", file=sys.stderr)
         return EXIT_INPUT_ERROR
