@@ -18,7 +18,8 @@ normalization:
   stream_prior_frames: 300   # exported per-stream prior (stream protocol: 300 >= 1000 in every run, 3000 worst)
   mean_weight: 1.0
 augment:
-  copies: 1                # one perturbed copy per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
+  copies: 2                # two perturbed copies per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
+                           # (LOCO ensembles 83.0 / 83.3 against 81.1-83.3 with one; three: worse on EMOVO)
 model:
   hidden: 128
   layers: 2
