@@ -19,7 +19,7 @@ normalization:
   mean_weight: 1.0
 augment:
   copies: 2                # two perturbed copies per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
-                           # (LOCO ensembles 83.0 / 83.3 against 81.1-83.3 with one; three: worse on EMOVO)
+                           # (LOCO ensembles 83.0 / 83.3 / 84.3 against 81.1-83.3 with one; three: worse on EMOVO)
 model:
   hidden: 128
   layers: 2
