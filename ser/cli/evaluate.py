@@ -4,8 +4,9 @@ MANIFEST is JSON Lines or CSV with at least ``path`` and ``arousal``
 (high/low; other values are skipped) and optionally ``speaker`` and
 ``corpus``. Each file is one utterance. ``--adapt speaker`` normalises each
 speaker's files with that speaker's statistics (unsupervised; rows without a
-speaker with their corpus's); ``none`` uses the model's global statistics. Unreadable files are reported on stderr and
-skipped; the exit status is then non-zero.
+speaker with their corpus's); ``none`` uses the model's global statistics.
+Unreadable files are reported on stderr and skipped; the exit status is then
+non-zero.
 """
 
 from __future__ import annotations
