@@ -86,9 +86,13 @@ def input_moments(x: torch.Tensor, lengths: torch.Tensor) -> tuple[torch.Tensor,
 
 def multitask_loss(logits: dict[str, torch.Tensor], targets: dict[str, torch.Tensor],
                    weights: dict[str, float],
-                   class_weights: dict[str, torch.Tensor] | None = None
+                   class_weights: dict[str, torch.Tensor] | None = None,
+                   sample_weights: torch.Tensor | None = None
                    ) -> tuple[torch.Tensor, dict[str, float]]:
     """Weighted sum of per-task losses over the labelled examples of each task.
+
+    ``sample_weights`` (one per example) weight the arousal loss, e.g. so that each
+    corpus counts alike (``train.balance: corpus``); the loss is their weighted mean.
 
     Class targets use -1 for missing, score targets NaN. A task with no label
     in the batch contributes zero (its head gets a zero gradient, so that
@@ -108,7 +112,12 @@ def multitask_loss(logits: dict[str, torch.Tensor], targets: dict[str, torch.Ten
                 total = total + 0.0 * out.sum()
                 continue
             cw = class_weights.get(name) if class_weights else None
-            loss = F.cross_entropy(out[keep], t[keep], weight=cw)
+            if name == "arousal" and sample_weights is not None:
+                sw = sample_weights[keep]
+                each = F.cross_entropy(out[keep], t[keep], weight=cw, reduction="none")
+                loss = (sw * each).sum() / sw.sum()
+            else:
+                loss = F.cross_entropy(out[keep], t[keep], weight=cw)
         else:
             keep = ~torch.isnan(t)
             if not keep.any():

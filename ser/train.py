@@ -97,6 +97,8 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
     cfg = _merge(cfg, overrides or {})
     if cfg["normalization"]["mode"] not in ("global", "corpus", "speaker"):
         raise InputError(path or "config", "normalization.mode must be global, corpus or speaker")
+    if cfg["train"]["balance"] not in (True, False, "corpus"):
+        raise InputError(path or "config", "train.balance must be true, false or corpus")
     if "arousal" not in cfg["tasks"]:
         raise InputError(path or "config", "tasks must include arousal")
     return cfg
@@ -239,6 +241,19 @@ def _targets(items: list[Item], idx) -> dict[str, torch.Tensor]:
     return out
 
 
+def corpus_class_weights(items: list[Item], idx) -> dict[int, float]:
+    """Arousal loss weight per training item: every (corpus, class) cell weighs the same
+    in total, so a large corpus does not drown a small one (mean weight 1)."""
+    cells: dict[tuple[str, int], int] = {}
+    for i in idx:
+        y = items[i].labels["arousal"]
+        if y >= 0:
+            cells[(items[i].corpus, y)] = cells.get((items[i].corpus, y), 0) + 1
+    n = sum(cells.values())
+    return {i: n / (len(cells) * cells[(items[i].corpus, items[i].labels["arousal"])])
+            if items[i].labels["arousal"] >= 0 else 0.0 for i in idx}
+
+
 def _pad(inputs: list[np.ndarray], idx) -> tuple[torch.Tensor, torch.Tensor]:
     lengths = torch.tensor([len(inputs[i]) for i in idx])
     x = torch.zeros(len(idx), int(lengths.max()), inputs[idx[0]].shape[1])
@@ -324,7 +339,10 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
         train_model = DistributedDataParallel(model)
     opt = torch.optim.AdamW(model.parameters(), lr=t["lr"], weight_decay=t["weight_decay"])
     class_weights = None
-    if t["balance"]:
+    sample_weight = None
+    if t["balance"] == "corpus":
+        sample_weight = corpus_class_weights(items, train_idx)
+    elif t["balance"]:
         ys = np.array([items[i].labels["arousal"] for i in train_idx])
         counts = np.array([(ys == c).sum() for c in (0, 1)], float)
         if counts.min() > 0:
@@ -356,8 +374,9 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
         weights = {k: v if k == "arousal" else v * decay for k, v in tasks.items()}
         for b in batches:
             x, lens = _pad(inputs, b)
+            sw = None if sample_weight is None else torch.tensor([sample_weight[i] for i in b])
             loss, parts = multitask_loss(train_model(x, lens), _targets(items, b), weights,
-                                         class_weights)
+                                         class_weights, sw)
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), t["grad_clip"])
