@@ -178,3 +178,38 @@ def test_ensemble_training_writes_one_model_of_k_members(tmp_path, corpus, capsy
     assert single["members"] == 1
     assert np.array_equal(s.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][0])
     assert not np.array_equal(m.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][1])
+
+
+def _item(corpus: str, arousal: int):
+    labels = {"arousal": arousal, "gender": -1, "valence": -1, "naturalness": float("nan")}
+    return train.Item(np.zeros((3, 2), np.float32), labels, "s", corpus, "s", f"{corpus}{arousal}")
+
+
+def test_corpus_balance_gives_each_corpus_and_class_the_same_weight():
+    items = [_item("big", 1)] * 6 + [_item("big", 0)] * 2 + [_item("small", 1), _item("small", 0)]
+    w = train.corpus_class_weights(items, list(range(len(items))))
+    total = {}
+    for i, it in enumerate(items):
+        key = (it.corpus, it.labels["arousal"])
+        total[key] = total.get(key, 0.0) + w[i]
+    assert sorted(total) == [("big", 0), ("big", 1), ("small", 0), ("small", 1)]
+    assert np.allclose(list(total.values()), 2.5)  # 10 items, 4 cells: mean weight 1
+    assert np.isclose(np.mean(list(w.values())), 1.0)
+
+
+def test_sample_weights_weight_the_arousal_loss():
+    from ser.model import multitask_loss
+
+    logits = {"arousal": torch.tensor([[2.0, -2.0], [2.0, -2.0]])}
+    targets = {"arousal": torch.tensor([0, 1])}  # first right, second wrong
+    plain, _ = multitask_loss(logits, targets, {"arousal": 1.0})
+    right, _ = multitask_loss(logits, targets, {"arousal": 1.0}, None, torch.tensor([1.0, 0.0]))
+    wrong, _ = multitask_loss(logits, targets, {"arousal": 1.0}, None, torch.tensor([0.0, 1.0]))
+    assert float(right) < float(plain) < float(wrong)
+
+
+def test_balance_must_be_known(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("train: {balance: languages}\n")
+    with pytest.raises(InputError, match="train.balance"):
+        train.load_config(bad)
