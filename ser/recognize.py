@@ -85,22 +85,27 @@ class Recognizer:
         """The shipped default model (trained by ``recipes/aggregate``)."""
         return cls(None, **kwargs)
 
-    def stream(self) -> StreamRecognizer:
-        """A fresh stream with its own VAD state, segmenter and normalisation statistics."""
-        return StreamRecognizer(self)
+    def stream(self, normalizer=None) -> StreamRecognizer:
+        """A fresh stream with its own VAD state and segmenter. Its normalisation
+        statistics are its own too, unless ``normalizer`` (from another stream of the
+        same speaker, e.g. the previous file) carries them over."""
+        return StreamRecognizer(self, normalizer)
 
-    def recognize_file(self, path: str | Path, segment: str = "vad") -> FileResult:
-        """Utterance results of one file; ``segment="none"`` classifies it whole."""
+    def recognize_file(self, path: str | Path, segment: str = "vad",
+                       normalizer=None) -> FileResult:
+        """Utterance results of one file; ``segment="none"`` classifies it whole.
+        ``normalizer`` (:meth:`ArousalModel.normalizer`) carries a speaker's running
+        statistics across files; by default each file starts from the model's prior."""
         path = str(path)
         if segment == "none":
             y = audio.load(path)
             result = FileResult(path, len(y) / audio.SR)
             if len(y):
-                result.utterances.append(self.stream().classify(y, 0.0))
+                result.utterances.append(self.stream(normalizer).classify(y, 0.0))
             return result
         if segment != "vad":
             raise ValueError(f"segment must be 'vad' or 'none', not {segment!r}")
-        stream = self.stream()
+        stream = self.stream(normalizer)
         result = FileResult(path, 0.0)
         for block in audio.iter_blocks(path, block_seconds=10.0):
             result.utterances += stream.push(block)
@@ -122,13 +127,13 @@ class Recognizer:
 class StreamRecognizer:
     """Chunks in, closed utterances' results out; keeps only the open utterance's audio."""
 
-    def __init__(self, recognizer: Recognizer):
+    def __init__(self, recognizer: Recognizer, normalizer=None):
         self.recognizer = recognizer
         self.model = recognizer.model
         self.vad = recognizer.vad.stream()
         self.segmenter = StreamSegmenter(FRAME_SECONDS, recognizer.min_silence,
                                          recognizer.min_utterance)
-        self.normalizer = self.model.normalizer()
+        self.normalizer = normalizer if normalizer is not None else self.model.normalizer()
         self._buffer = np.zeros(0, np.float32)
         self._buffer_start = 0  # stream sample index of _buffer[0]
         self._partial_frame: int | None = None  # open utterance already classified in part

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -141,3 +142,35 @@ def test_recogniser_import_is_torch_free():
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "ser" / "assets" / "examples"
+
+
+def test_one_stream_carries_the_speakers_statistics_across_files(capsys):
+    files = [str(EXAMPLES / "c1.flac"), str(EXAMPLES / "c2.flac")]
+    code_a, apart, err = _run(capsys, *files, "--json")
+    assert code_a == 0, err
+    code_b, joined, err = _run(capsys, *files, "--json", "--one-stream")
+    assert code_b == 0, err
+    apart = [json.loads(line) for line in apart.splitlines()]
+    joined = [json.loads(line) for line in joined.splitlines()]
+    assert [d["file"] for d in joined] == files
+    # the first file starts from the model's prior either way; the second continues
+    # the first's statistics only with --one-stream
+    assert joined[0] == apart[0]
+    p_apart = [u["p_high"] for u in apart[1]["utterances"]]
+    p_joined = [u["p_high"] for u in joined[1]["utterances"]]
+    assert len(p_apart) == len(p_joined) > 0
+    assert not np.allclose(p_apart, p_joined)
+    # the same order twice gives the same answer (one stream, deterministic)
+    code_c, again, _ = _run(capsys, *files, "--json", "--one-stream")
+    assert code_c == 0 and [json.loads(line) for line in again.splitlines()] == joined
+
+
+def test_one_stream_refuses_jobs(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([str(EXAMPLES / "c1.flac"), "--one-stream", "--jobs", "2"])
+    assert exc.value.code == 2
+    assert "--one-stream" in capsys.readouterr().err

@@ -41,9 +41,18 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     fmt.add_argument("--csv", action="store_true", help="one CSV row per utterance")
     parser.add_argument("--plot", metavar="OUT.png", help="plot arousal over time (one file only)")
     parser.add_argument("--jobs", type=int, default=1, metavar="N", help="worker processes")
+    parser.add_argument(
+        "--one-stream",
+        action="store_true",
+        help="the files are one speaker's (one microphone's) recordings: normalisation "
+        "statistics carry over from file to file, in the order given (default: each file "
+        "starts afresh)",
+    )
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be at least 1")
+    if args.one_stream and args.jobs > 1:
+        parser.error("--one-stream reads the files in order: it cannot use --jobs")
     return args
 
 
@@ -90,10 +99,10 @@ def _init_worker(model: str | None) -> None:
     _WORKER = Recognizer(model) if model else Recognizer.from_pretrained()
 
 
-def _work(job: tuple[str, str]):
+def _work(job: tuple[str, str], normalizer=None):
     path, segment = job
     try:
-        return path, _WORKER.recognize_file(path, segment=segment), None
+        return path, _WORKER.recognize_file(path, segment=segment, normalizer=normalizer), None
     except InputError as exc:
         return path, None, str(exc)
     except OSError as exc:
@@ -104,7 +113,9 @@ def _results(paths: list[str], args: argparse.Namespace) -> Iterator[tuple[str, 
     jobs = [(p, args.segment) for p in paths]
     if args.jobs == 1 or len(jobs) == 1:
         _init_worker(args.model)
-        yield from map(_work, jobs)
+        shared = _WORKER.model.normalizer() if args.one_stream else None
+        # one speaker's statistics, updated utterance by utterance across the files
+        yield from (_work(job, shared) for job in jobs)
         return
     import multiprocessing as mp
 
