@@ -1,0 +1,109 @@
+"""UA of one model on one manifest under each speaker context the toolkit offers.
+
+Why: per-speaker normalisation is what makes the model carry across corpora,
+so how much of a speaker it has heard decides the score on unseen data. The
+contexts, from most to least (all unsupervised: labels are only scored):
+
+- ``speaker``: each speaker's files normalised together (``ser-eval``);
+- ``stream``: one stream per speaker, files in a fixed shuffled order, each
+  classified with the statistics so far (``ser-infer --one-stream``, the loop);
+- ``corpus``: the manifest's corpus as one group (``ser-eval`` without speakers);
+- ``none``: the training statistics only (``ser-eval --adapt none``);
+- ``file``: every file a fresh stream (``ser-infer`` on lone files).
+
+    python recipes/speaker_context.py data_manifests/emovo.jsonl --model runs/no-emovo/model.npz
+
+Use a model that has not heard the manifest's corpus (e.g. the aggregate recipe
+with that corpus left out of ``data.train``): on seen data every context scores high.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from ser import evaluate as ev  # noqa: E402
+from ser import manifest as mf  # noqa: E402
+from ser.errors import InputError, cli_guard  # noqa: E402
+from ser.features import FeatureCache  # noqa: E402
+from ser.normalize import fit_groups  # noqa: E402
+from ser.runtime import ArousalModel  # noqa: E402
+
+CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
+
+
+def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[str],
+                   context: str, seed: int = 0) -> np.ndarray:
+    """P(high) per utterance when the model knows ``context`` of each speaker."""
+    if context == "none":
+        return model.p_high(feats)
+    if context in ("speaker", "corpus"):
+        groups = speakers if context == "speaker" else ["all"] * len(feats)
+        table = fit_groups(feats, groups, prior=model.stats, prior_frames=model.prior_frames,
+                           mean_weight=model.mean_weight)
+        return model.p_high(feats, [table[g] for g in groups])
+    stats = [None] * len(feats)
+    if context == "file":
+        for n, x in enumerate(feats):
+            s = model.normalizer()
+            s.running.update(x)
+            stats[n] = s.stats()
+    elif context == "stream":
+        rng = np.random.default_rng(seed)
+        by_speaker: dict[str, list[int]] = {}
+        for n, spk in enumerate(speakers):
+            by_speaker.setdefault(spk, []).append(n)
+        for spk in sorted(by_speaker):
+            s = model.normalizer()
+            for j in rng.permutation(len(by_speaker[spk])):
+                n = by_speaker[spk][j]
+                s.running.update(feats[n])
+                stats[n] = s.stats()
+    else:
+        raise ValueError(f"context must be one of {', '.join(CONTEXTS)}, not {context!r}")
+    return model.p_high(feats, stats)
+
+
+@cli_guard("speaker_context")
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("manifest", help="CSV or JSON Lines with path, arousal and speaker")
+    p.add_argument("--model", help="exported model (.npz); default: the shipped one")
+    p.add_argument("--data-root", help="folder that relative manifest paths start from")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    args = p.parse_args(argv)
+    if args.model and not Path(args.model).is_file():
+        raise InputError(args.model, "model file not found")
+    model = ArousalModel.load(args.model)
+    rows = mf.read(args.manifest, require=("path", "arousal", "speaker"), strict=False)
+    rows = [r for r in rows if r.get("arousal") in ev.CLASSES]
+    if not rows:
+        raise InputError(args.manifest, "no row with arousal high or low")
+    paths = mf.resolve_all(rows, args.manifest, args.data_root)
+    feats, errors = FeatureCache().get(paths, name=Path(args.manifest).stem)
+    for e in errors:
+        if e is not None:
+            print(f"speaker_context: skipped {e}", file=sys.stderr)
+    keep = [i for i, f in enumerate(feats) if f is not None]
+    feats = [feats[i] for i in keep]
+    speakers = [str(rows[i]["speaker"]) for i in keep]
+    y = [ev.CLASSES.index(rows[i]["arousal"]) for i in keep]
+    out = {c: ev.report(y, context_p_high(model, feats, speakers, c))["ua"] for c in CONTEXTS}
+    if args.json:
+        print(json.dumps({"n": len(y), "ua": out}))
+    else:
+        print(f"{Path(args.manifest).name}: {len(y)} utterances, UA % by speaker context")
+        for c in CONTEXTS:
+            print(f"  {c:<8} {100 * out[c]:5.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

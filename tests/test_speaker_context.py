@@ -1,0 +1,69 @@
+"""recipes/speaker_context.py: the five speaker contexts mean what their names say."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
+
+from speaker_context import CONTEXTS, context_p_high  # noqa: E402
+
+from ser.runtime import ArousalModel  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ArousalModel.load()
+
+
+def _feats(model, n: int, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    d = len(model.stats.mean)
+    return [(model.stats.mean + model.stats.std * rng.normal(0.5 * (k % 2), 1.0, (200, d)))
+            .astype(np.float32) for k in range(n)]
+
+
+def test_one_file_per_speaker_makes_stream_and_file_the_same(model):
+    feats = _feats(model, 4)
+    spk = ["a", "b", "c", "d"]
+    assert np.allclose(context_p_high(model, feats, spk, "stream"),
+                       context_p_high(model, feats, spk, "file"))
+
+
+def test_one_speaker_makes_speaker_and_corpus_the_same(model):
+    feats = _feats(model, 5)
+    spk = ["a"] * 5
+    assert np.allclose(context_p_high(model, feats, spk, "speaker"),
+                       context_p_high(model, feats, spk, "corpus"))
+
+
+def test_contexts_differ_and_stay_probabilities(model):
+    feats = _feats(model, 6)
+    spk = ["a", "a", "a", "b", "b", "b"]
+    out = {c: context_p_high(model, feats, spk, c) for c in CONTEXTS}
+    for p in out.values():
+        assert p.shape == (6,) and np.all((p >= 0) & (p <= 1))
+    assert not np.allclose(out["none"], out["file"])
+    assert not np.allclose(out["speaker"], out["file"])
+
+
+def test_unknown_context_is_refused(model):
+    with pytest.raises(ValueError, match="context"):
+        context_p_high(model, _feats(model, 1), ["a"], "planet")
+
+
+def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
+    from speaker_context import main
+
+    no_speaker = tmp_path / "m.jsonl"
+    no_speaker.write_text('{"path": "a.wav", "arousal": "high"}\n')
+    assert main([str(no_speaker)]) == 2
+    assert main([str(no_speaker), "--model", str(tmp_path / "missing.npz")]) == 2
+    assert main([str(tmp_path / "missing.jsonl")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and "speaker" in err[0] and "model file not found" in err[1]
+    assert all(line.startswith("speaker_context: ") for line in err)
