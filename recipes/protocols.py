@@ -109,12 +109,13 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=()):
     return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
 
 
-def stream_order(test_items, seed: int = 0) -> list[int]:
-    """Positions of test_items per speaker (sorted) in a fixed shuffled order."""
+def stream_order(speakers: list[str], seed: int = 0) -> list[int]:
+    """Positions of the utterances (one speaker each) per speaker (sorted), each
+    speaker's in a fixed shuffled order: the order their streams hear them."""
     rng = np.random.default_rng(seed)
     by_speaker: dict[str, list[int]] = {}
-    for n, it in enumerate(test_items):
-        by_speaker.setdefault(it.speaker, []).append(n)
+    for n, spk in enumerate(speakers):
+        by_speaker.setdefault(spk, []).append(n)
     return [by_speaker[s][j] for s in sorted(by_speaker)
             for j in rng.permutation(len(by_speaker[s]))]
 
@@ -127,7 +128,7 @@ def stream_p_high(runtime, test_items, prior_frames: float, seed: int = 0) -> np
 
     streams: dict[str, StreamNormalizer] = {}
     stats = [None] * len(test_items)
-    for n in stream_order(test_items, seed):
+    for n in stream_order([it.speaker for it in test_items], seed):
         it = test_items[n]
         s = streams.setdefault(it.speaker, StreamNormalizer(runtime.stats, prior_frames,
                                                             runtime.mean_weight))

@@ -29,6 +29,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from protocols import stream_order  # noqa: E402
+
 from ser import evaluate as ev  # noqa: E402
 from ser import manifest as mf  # noqa: E402
 from ser.errors import InputError, cli_guard  # noqa: E402
@@ -56,16 +58,11 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
             s.running.update(x)
             stats[n] = s.stats()
     elif context == "stream":
-        rng = np.random.default_rng(seed)
-        by_speaker: dict[str, list[int]] = {}
-        for n, spk in enumerate(speakers):
-            by_speaker.setdefault(spk, []).append(n)
-        for spk in sorted(by_speaker):
-            s = model.normalizer()
-            for j in rng.permutation(len(by_speaker[spk])):
-                n = by_speaker[spk][j]
-                s.running.update(feats[n])
-                stats[n] = s.stats()
+        streams: dict[str, object] = {}
+        for n in stream_order(speakers, seed):  # the protocols' order
+            s = streams.setdefault(speakers[n], model.normalizer())
+            s.running.update(feats[n])
+            stats[n] = s.stats()
     else:
         raise ValueError(f"context must be one of {', '.join(CONTEXTS)}, not {context!r}")
     return model.p_high(feats, stats)

@@ -144,7 +144,6 @@ def test_recogniser_import_is_torch_free():
     assert out.stdout.strip() == ""
 
 
-
 EXAMPLES = Path(__file__).resolve().parents[1] / "ser" / "assets" / "examples"
 
 
