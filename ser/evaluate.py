@@ -15,6 +15,8 @@ speaker's own unsupervised statistics (grouped on the ``speaker`` column,
 shrunk towards the model's global statistics); rows without a speaker are
 grouped by their corpus (the ``corpus`` column, else the manifest), since one
 file's own statistics would erase its arousal; ``none`` uses the global ones.
+A model with file members (:mod:`ser.runtime`) answers rows without a speaker,
+and speakers with little speech, with those members.
 Unreadable files are reported and skipped, never silently.
 """
 
@@ -145,15 +147,19 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
     labelled = [labelled[i] for i in keep]
     corpora = [r.get("corpus") or Path(manifest).stem for r in labelled]
     no_speaker = 0
+    heard = None
     if adapt == "speaker" and feats:
         speakers = [r.get("speaker") or f"corpus:{c}" for r, c in zip(labelled, corpora)]
         no_speaker = sum(not r.get("speaker") for r in labelled)
         table = fit_groups(feats, speakers, prior=model.stats, prior_frames=model.prior_frames,
                            mean_weight=model.mean_weight)
         stats = [table[s] for s in speakers]
+        # a corpus group's statistics are not a speaker's: nothing of the speaker is heard
+        heard = model.heard_frames(feats, stats)
+        heard[[not r.get("speaker") for r in labelled]] = 0.0
     else:
         stats = None
-    p_high = model.p_high(feats, stats) if feats else np.zeros(0)
+    p_high = model.p_high(feats, stats, heard) if feats else np.zeros(0)
     y = [CLASSES.index(r["arousal"]) for r in labelled]
     result = report(y, p_high, corpora)
     return Evaluation(result, failures, skipped, no_speaker)

@@ -38,8 +38,12 @@ calibration on that member's validation speakers), ``heads`` (name -> list of cl
 head; ``arousal`` is ``["low", "high"]``), ``feature_names`` and
 ``feature_version`` (must match :mod:`ser.features`), ``normalization``
 (``mode`` used in training, ``adapt`` default at inference, ``prior_frames``,
-``mean_weight``, see :mod:`ser.normalize`), ``norm_count``, and free-form
-``training`` / ``metrics`` / ``license`` entries for the record.
+``mean_weight``, see :mod:`ser.normalize`; ``file_switch_frames``, below),
+``member_context`` (optional list of K, ``"speaker"`` or ``"file"``: how each
+member's training inputs were normalised; absent means all ``speaker``),
+``norm_count``, and free-form
+``training`` / ``metrics`` (validation of the speaker members) / ``metrics_file`` (of
+the file members, on held-out files) / ``license`` entries for the record.
 
 Forward pass: x = decimate(clip((trim(features) - mean) / std)), two LSTM layers
 (zero initial state), pooling over the utterance's steps (mean, or attention
@@ -47,7 +51,11 @@ softmax-weighted sum); with ``input_stats`` (config) the pooled vector is
 followed by the mean and sqrt(variance + 1e-6) of x over the utterance's
 steps (so head width is H + 2D); ``logits = W h + b`` per head; arousal probabilities are
 ``softmax(logits / temperature)``. The model's probabilities are the mean over
-its K members (all members share ``norm.*`` and the input pipeline).
+its K members (all members share ``norm.*`` and the input pipeline). When
+``member_context`` holds both kinds, only one kind's members are averaged for an
+utterance: the ``file`` members where its statistics hold fewer than
+``normalization.file_switch_frames`` active frames of its speaker besides its
+own, the ``speaker`` members otherwise (:meth:`ser.runtime.ArousalModel.predict`).
 """
 
 from __future__ import annotations
@@ -152,7 +160,9 @@ def export(models, path: str | Path, stats: Stats, decimate: int, clip: float,
 
 
 def to_runtime(models, stats: Stats, decimate: int, clip: float, temperature=1.0,
-               normalization: dict | None = None, trim_margin: int | None = None) -> ArousalModel:
+               normalization: dict | None = None, trim_margin: int | None = None,
+               **extra) -> ArousalModel:
     """The numpy runtime of ``models`` without a file (for validation inside training)."""
-    config = build_config(models, stats, decimate, clip, temperature, normalization, trim_margin)
+    config = build_config(models, stats, decimate, clip, temperature, normalization, trim_margin,
+                          **extra)
     return ArousalModel(config, _arrays(models, stats))

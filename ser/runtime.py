@@ -11,6 +11,17 @@ statistics; every weight array has a leading member axis). They run side by
 side in one set of batched matrix products, so K members cost about as many
 numpy calls as one, and their probabilities are averaged.
 
+Members are of two kinds (config ``member_context``). ``speaker`` members learnt
+from inputs normalised with their speaker's statistics; ``file`` members from
+every file normalised alone. Which kind answers depends on what the statistics
+of an utterance know of its speaker: with fewer than ``file_switch_frames``
+frames heard besides the utterance itself (a lone file, a young stream, the
+global or a corpus's statistics) the file members answer, otherwise the speaker
+members. Why: speaker-normalised networks are the best when the speaker is
+known and poor on lone files, whose own statistics erase their level; the file
+members are the reverse. Only one kind runs per utterance, so the cost per
+utterance is that of one kind's members.
+
 Utterances are sorted by length and run in padded batches, so a 10-minute
 file of a few hundred utterances costs a few dozen matrix products per step.
 Padding sits after the last real step: a forward LSTM's real outputs do not
@@ -34,6 +45,7 @@ from ser.normalize import Stats, StreamNormalizer, active_mask
 
 FORMAT = "ser-arousal-lstm/2"
 FORMATS = ("ser-arousal-lstm/1", FORMAT)  # /1: one network, arrays without the member axis
+MEMBER_CONTEXTS = ("speaker", "file")
 DEFAULT_MODEL = Path(__file__).resolve().parent / "assets" / "arousal_default.npz"
 
 
@@ -127,6 +139,21 @@ class ArousalModel:
         self.prior_frames = float(norm.get("prior_frames", 3000.0))
         self.mean_weight = float(norm.get("mean_weight", 1.0))
         self.adapt_default = norm.get("adapt", "speaker")
+        self.file_switch_frames = float(norm.get("file_switch_frames", 0.0))
+        contexts = config.get("member_context") or ["speaker"] * self.members
+        if len(contexts) != self.members or not set(contexts) <= set(MEMBER_CONTEXTS):
+            raise ValueError(f"member_context must give speaker or file for each of the "
+                             f"{self.members} members")
+        self.member_context = tuple(contexts)
+        self._kinds: dict[str, ArousalModel] = {}
+        if len(set(contexts)) > 1:  # one sub-model per kind, sharing the input pipeline
+            for kind in MEMBER_CONTEXTS:
+                keep = [k for k, c in enumerate(contexts) if c == kind]
+                sub = dict(config, members=len(keep), member_context=[kind] * len(keep),
+                           temperature=[float(self.temperatures[k]) for k in keep])
+                arrays = {k: v[keep] for k, v in self.w.items()}
+                arrays["norm.mean"], arrays["norm.std"] = self.stats.mean, self.stats.std
+                self._kinds[kind] = ArousalModel(sub, arrays, source)
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> ArousalModel:
@@ -240,17 +267,47 @@ class ArousalModel:
                 out[name][idx] = probs.mean(axis=0)  # the ensemble's average
         return out
 
+    def heard_frames(self, features_list: Sequence[np.ndarray],
+                     stats: Sequence[Stats | None]) -> np.ndarray:
+        """Active frames of each utterance's speaker behind its statistics, besides the
+        utterance's own (0 for the global statistics: they know nothing of the speaker)."""
+        out = np.zeros(len(features_list))
+        for n, (x, s) in enumerate(zip(features_list, stats, strict=True)):
+            if s is not None and s is not self.stats:
+                out[n] = max(s.count - float(active_mask(x).sum()), 0.0)
+        return out
+
+    def answering(self, heard: Sequence[float]) -> list[str]:
+        """The member kind that answers each utterance, from the frames heard of its speaker."""
+        if not self._kinds:
+            return [self.member_context[0]] * len(heard)
+        return ["file" if h < self.file_switch_frames else "speaker" for h in heard]
+
     def predict(self, features_list: Sequence[np.ndarray],
-                stats: Stats | Sequence[Stats] | None = None) -> np.ndarray:
+                stats: Stats | Sequence[Stats] | None = None,
+                heard: Sequence[float] | None = None) -> np.ndarray:
         """P(class) per utterance, shape (n, 2), columns in ``self.classes`` order
         (low, high). ``stats``: None uses the model's global statistics; one
-        Stats for all utterances, or one per utterance (speaker / stream)."""
+        Stats for all utterances, or one per utterance (speaker / stream).
+        ``heard``: frames of each speaker's speech behind its statistics besides the
+        utterance (:meth:`heard_frames` when None); it picks the answering members."""
         if stats is None or isinstance(stats, Stats):
             per = [stats] * len(features_list)
         else:
             per = list(stats)
         inputs = [self.prepare(f, s) for f, s in zip(features_list, per, strict=True)]
-        return self.forward(inputs)["arousal"]
+        if not self._kinds:
+            return self.forward(inputs)["arousal"]
+        if heard is None:
+            heard = self.heard_frames(features_list, per)
+        kinds = self.answering(heard)
+        out = np.zeros((len(inputs), len(self.classes)), np.float32)
+        for kind, part in self._kinds.items():
+            idx = [n for n, k in enumerate(kinds) if k == kind]
+            if idx:
+                out[idx] = part.forward([inputs[n] for n in idx])["arousal"]
+        return out
 
-    def p_high(self, features_list: Sequence[np.ndarray], stats=None) -> np.ndarray:
-        return self.predict(features_list, stats)[:, self.classes.index("high")]
+    def p_high(self, features_list: Sequence[np.ndarray], stats=None,
+               heard: Sequence[float] | None = None) -> np.ndarray:
+        return self.predict(features_list, stats, heard)[:, self.classes.index("high")]

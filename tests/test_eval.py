@@ -110,3 +110,28 @@ def test_rows_without_speaker_are_normalised_with_their_corpus(tmp_path, monkeyp
     assert got.result["ece"] == pytest.approx(ev.evaluate_manifest(grouped).result["ece"])
     assert got.result["ece"] != pytest.approx(ev.evaluate_manifest(per_file).result["ece"])
     assert ev.evaluate_manifest(grouped).grouped_by_corpus == 0
+
+
+def test_corpus_groups_tell_the_model_nothing_of_the_speaker(tmp_path, monkeypatch):
+    """Rows without a speaker share their corpus's statistics, but those are no
+    speaker's: the model is told it heard none of the speaker (its file members answer)."""
+    from ser.runtime import ArousalModel
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    for i in range(4):
+        sf.write(tmp_path / f"{i}.wav", _tone(150 + 40 * i, 0.1 + 0.1 * i, 2.0), 16000)
+    m = tmp_path / "m.csv"
+    m.write_text("path,arousal,speaker\n0.wav,high,a\n1.wav,low,a\n2.wav,high,\n3.wav,low,\n")
+    model = ArousalModel.load()
+    seen = {}
+    original = model.p_high
+
+    def spy(feats, stats=None, heard=None):
+        seen["heard"], seen["want"] = heard, model.heard_frames(feats, stats)
+        return original(feats, stats, heard)
+
+    model.p_high = spy
+    assert ev.evaluate_manifest(m, model=model).result["n"] == 4
+    heard, want = seen["heard"], seen["want"]
+    assert heard[2] == heard[3] == 0.0 and want[2] > 0  # the corpus group has frames
+    assert heard[0] == want[0] > 0 and heard[1] == want[1] > 0  # speaker a's other file

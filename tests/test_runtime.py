@@ -192,3 +192,71 @@ def test_trim_margin_travels_with_the_model(tmp_path):
     untrimmed = ArousalModel.load(export(model, tmp_path / "u.npz", stats, 4, 6.0, 1.0))
     assert untrimmed.trim_margin is None
     assert not np.allclose(untrimmed.predict([padded]), untrimmed.predict([core]))
+
+
+def _two_kinds(tmp_path, switch=100.0):
+    """A model of one speaker member and one file member, and each alone."""
+    rng = np.random.default_rng(7)
+    stats = Stats(rng.normal(size=D), rng.uniform(0.5, 2, size=D), 1e5)
+    torch.manual_seed(8)
+    spk, fil = (MultiTaskLSTM(D, input_stats=True).eval() for _ in range(2))
+    norm = {"mode": "speaker", "adapt": "speaker", "prior_frames": 300.0,
+            "file_switch_frames": switch}
+    both = ArousalModel.load(export([spk, fil], tmp_path / "both.npz", stats, 4, 6.0, [1.2, 2.0],
+                                    norm, member_context=["speaker", "file"]))
+    alone = [ArousalModel.load(export(m, tmp_path / f"{n}.npz", stats, 4, 6.0, t, norm))
+             for n, m, t in (("s", spk, 1.2), ("f", fil, 2.0))]
+    return both, alone, stats
+
+
+def test_file_members_answer_where_the_speaker_is_unheard(tmp_path):
+    both, (spk, fil), stats = _two_kinds(tmp_path)
+    rng = np.random.default_rng(9)
+    feats = [rng.normal(size=(n, D)).astype(np.float32) for n in (60, 140)]
+    own = [Stats(f.mean(0), f.std(0) + 0.5, 60.0) for f in feats]  # the utterance's own frames
+    wide = [Stats(s.mean, s.std, 5000.0) for s in own]  # the same plus a speaker's history
+    assert both.members == 2 and both.member_context == ("speaker", "file")
+    assert np.abs(both.predict(feats, wide) - spk.predict(feats, wide)).max() < 1e-6
+    assert np.abs(both.predict(feats, own) - fil.predict(feats, own)).max() < 1e-6
+    assert np.abs(both.predict(feats) - fil.predict(feats)).max() < 1e-6  # global statistics
+    assert not np.allclose(spk.predict(feats, own), fil.predict(feats, own))
+    # a mixed batch is answered utterance by utterance; `heard` overrides the statistics' count
+    mixed = both.predict(feats, [wide[0], own[1]])
+    assert np.allclose(mixed[0], spk.predict(feats[:1], wide[0])[0], atol=1e-6)
+    assert np.allclose(mixed[1], fil.predict(feats[1:], own[1])[0], atol=1e-6)
+    told = both.predict(feats, wide, heard=[0.0, 1e4])
+    assert np.allclose(told[0], fil.predict(feats[:1], wide[0])[0], atol=1e-6)
+    assert np.allclose(told[1], spk.predict(feats[1:], wide[1])[0], atol=1e-6)
+    assert both.heard_frames(feats, [None, both.stats]).tolist() == [0.0, 0.0]
+
+
+def test_member_context_must_name_each_member(tmp_path):
+    both, _, _ = _two_kinds(tmp_path)
+    with np.load(tmp_path / "both.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    config = json.loads(str(arrays["config"]))
+    for bad in (["speaker"], ["speaker", "planet"]):
+        config["member_context"] = bad
+        arrays["config"] = np.array(json.dumps(config))
+        path = tmp_path / "bad.npz"
+        np.savez(path, **arrays)
+        with pytest.raises(InputError, match="member_context"):
+            ArousalModel.load(path)
+
+
+def test_a_young_stream_is_answered_by_the_file_members(tmp_path):
+    from ser.normalize import StreamNormalizer
+
+    both, (spk, fil), _ = _two_kinds(tmp_path, switch=150.0)
+    rng = np.random.default_rng(10)
+    stream = StreamNormalizer(both.stats, both.prior_frames)
+    answered = []
+    for _ in range(4):
+        x = rng.normal(size=(100, D)).astype(np.float32)
+        stream.running.update(x)
+        s = stream.stats()
+        p = both.predict([x], s)
+        answered.append("file" if np.allclose(p, fil.predict([x], s), atol=1e-6) else
+                        "speaker" if np.allclose(p, spk.predict([x], s), atol=1e-6) else "?")
+    # heard before each utterance: 0, 100, 200, 300 frames; the switch is at 150
+    assert answered == ["file", "file", "speaker", "speaker"]
