@@ -38,7 +38,10 @@ over active frames) with per-speaker z-normalisation and a linear SVM
 its early-stopping split from its own training speakers only.
 
 Test-time normalisation is per speaker (unsupervised, labels never read),
-the ``--adapt speaker`` of ``ser-eval``.
+the ``--adapt speaker`` of ``ser-eval``. There the speaker members answer, so
+``loso``, ``loco`` and ``aggregate`` train no file members
+(``train.file_ensemble`` is set to 0); ``stream`` trains them, since a young
+stream's first utterances are theirs.
 """
 
 from __future__ import annotations
@@ -99,13 +102,15 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=()):
     torch.set_num_threads(int(cfg["train"]["threads"]))
     prior = train.pool_prior(items, train_idx)
     inputs = train.normalise_items(items, cfg, prior)
-    members = train.fit_ensemble(items, inputs, list(train_idx), cfg, progress=False)
+    members = train.fit_ensemble(items, inputs, list(train_idx), cfg, progress=False, prior=prior)
+    # whole speakers' statistics: the speaker members answer (ser.runtime)
     p = np.mean([torch.softmax(train._logits(m.model, inputs, list(test_idx))["arousal"]
-                               / m.temperature, 1)[:, 1].numpy() for m in members], axis=0)
+                               / m.temperature, 1)[:, 1].numpy()
+                 for m in members if m.context == "speaker"], axis=0)
     if not stream_priors:
         return p
     runtime = train.runtime_of([m.model for m in members], prior, cfg,
-                               [m.temperature for m in members])
+                               [m.temperature for m in members], [m.context for m in members])
     return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
 
 
@@ -414,6 +419,8 @@ def main(argv=None) -> int:
     loaded: dict = {}
     for proto, corpus, model_name, single in jobs:
         cfg = _config(args.config, single, args.epochs, args.copies, args.set)
+        if proto != "stream":  # whole-speaker statistics: file members would never answer
+            cfg["train"]["file_ensemble"] = 0
         copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
         if copies not in loaded:
             loaded[copies] = load(cfg, copies=copies)

@@ -12,6 +12,11 @@ contexts, from most to least (all unsupervised: labels are only scored):
 - ``file``: every file a fresh stream (``ser-infer`` on lone files).
 
     python recipes/speaker_context.py data_manifests/emovo.jsonl --model runs/no-emovo/model.npz
+    python recipes/speaker_context.py data_manifests/emovo.jsonl --model M --answer speaker
+
+``--answer speaker`` (or ``file``) makes one kind of member answer every
+utterance, for a model with file members (:mod:`ser.runtime`); the default is
+the deployed choice.
 
 Use a model that has not heard the manifest's corpus (e.g. the aggregate recipe
 with that corpus left out of ``data.train``): on seen data every context scores high.
@@ -41,23 +46,36 @@ from ser.runtime import ArousalModel  # noqa: E402
 CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
 
 
+ANSWERS = ("auto", "speaker", "file")
+
+
 def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[str],
-                   context: str, seed: int = 0) -> np.ndarray:
-    """P(high) per utterance when the model knows ``context`` of each speaker."""
+                   context: str, seed: int = 0, answer: str = "auto") -> np.ndarray:
+    """P(high) per utterance when the model knows ``context`` of each speaker.
+
+    ``answer``: which members answer, for a model with file members: ``auto`` as
+    deployed (by the frames heard of the speaker, :mod:`ser.runtime`), or always the
+    ``speaker`` or the ``file`` members (to compare the two kinds)."""
+    if answer not in ANSWERS:
+        raise ValueError(f"answer must be one of {', '.join(ANSWERS)}, not {answer!r}")
+    heard = None
     if context == "none":
-        return model.p_high(feats)
-    if context in ("speaker", "corpus"):
+        stats = [None] * len(feats)
+    elif context in ("speaker", "corpus"):
         groups = speakers if context == "speaker" else ["all"] * len(feats)
         table = fit_groups(feats, groups, prior=model.stats, prior_frames=model.prior_frames,
                            mean_weight=model.mean_weight)
-        return model.p_high(feats, [table[g] for g in groups])
-    stats = [None] * len(feats)
-    if context == "file":
-        for n, x in enumerate(feats):
+        stats = [table[g] for g in groups]
+        if context == "corpus":  # as in ser-eval: a corpus group tells nothing of the speaker
+            heard = np.zeros(len(feats))
+    elif context == "file":
+        stats = []
+        for x in feats:
             s = model.normalizer()
             s.running.update(x)
-            stats[n] = s.stats()
+            stats.append(s.stats())
     elif context == "stream":
+        stats = [None] * len(feats)
         streams: dict[str, object] = {}
         for n in stream_order(speakers, seed):  # the protocols' order
             s = streams.setdefault(speakers[n], model.normalizer())
@@ -65,7 +83,9 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
             stats[n] = s.stats()
     else:
         raise ValueError(f"context must be one of {', '.join(CONTEXTS)}, not {context!r}")
-    return model.p_high(feats, stats)
+    if answer != "auto":
+        heard = np.full(len(feats), np.inf if answer == "speaker" else 0.0)
+    return model.p_high(feats, stats, heard)
 
 
 @cli_guard("speaker_context")
@@ -74,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("manifest", help="CSV or JSON Lines with path, arousal and speaker")
     p.add_argument("--model", help="exported model (.npz); default: the shipped one")
     p.add_argument("--data-root", help="folder that relative manifest paths start from")
+    p.add_argument("--answer", choices=ANSWERS, default="auto",
+                   help="which members answer (a model with file members): as deployed, "
+                        "or always one kind")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.model and not Path(args.model).is_file():
@@ -92,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     feats = [feats[i] for i in keep]
     speakers = [str(rows[i]["speaker"]) for i in keep]
     y = [ev.CLASSES.index(rows[i]["arousal"]) for i in keep]
-    out = {c: ev.report(y, context_p_high(model, feats, speakers, c))["ua"] for c in CONTEXTS}
+    out = {c: ev.report(y, context_p_high(model, feats, speakers, c, answer=args.answer))["ua"]
+           for c in CONTEXTS}
     if args.json:
         print(json.dumps({"n": len(y), "ua": out}))
     else:

@@ -12,7 +12,10 @@ The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
   split, then fits a temperature on that split (calibration; ECE reported);
 - :func:`fit_ensemble` trains ``train.ensemble`` such members, each with its
   own seed and its own validation speakers (seed noise is as large as the
-  differences between configurations; averaging members removes much of it);
+  differences between configurations; averaging members removes much of it),
+  then ``train.file_ensemble`` file members that learn from every file
+  normalised alone, for utterances whose speaker is unheard
+  (:mod:`ser.runtime`);
 - :func:`run` is ``ser-train``: all of the above plus checkpoints
   (``torch.save`` of state_dicts), a JSON Lines log per epoch and the exported
   ``model.npz``. Under ``torchrun`` it trains with DistributedDataParallel
@@ -28,6 +31,7 @@ tractable and loses little for utterance-level arousal.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import os
@@ -57,14 +61,14 @@ DEFAULTS: dict = {
     "data": {"train": [], "data_root": None, "val_fraction": 0.2, "exclude_speakers": []},
     "features": {"decimate": 4, "clip": 6.0, "trim_margin": None},
     "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0,
-                      "stream_prior_frames": None},
+                      "stream_prior_frames": None, "file_switch_frames": 1000.0},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
     "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
               "attention_dim": 64, "input_stats": False},
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
-              "aux_decay": 1.0, "ensemble": 1},
+              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0},
     "output": "runs/model",
 }
 
@@ -99,6 +103,10 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
         raise InputError(path or "config", "normalization.mode must be global, corpus or speaker")
     if cfg["train"]["balance"] not in (True, False, "corpus"):
         raise InputError(path or "config", "train.balance must be true, false or corpus")
+    for key, low in (("ensemble", 1), ("file_ensemble", 0)):
+        value = cfg["train"][key]
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise InputError(path or "config", f"train.{key} must be a whole number >= {low}")
     if "arousal" not in cfg["tasks"]:
         raise InputError(path or "config", "tasks must include arousal")
     return cfg
@@ -191,13 +199,22 @@ def load_items(rows: list[tuple[dict, Path]], cfg: dict, cache=None, progress: b
     return items, errors
 
 
-def normalise_items(items: list[Item], cfg: dict, prior: Stats) -> list[np.ndarray]:
-    """Prepared model inputs (normalised, clipped, decimated), one per item."""
+def normalise_items(items: list[Item], cfg: dict, prior: Stats,
+                    mode: str | None = None) -> list[np.ndarray]:
+    """Prepared model inputs (normalised, clipped, decimated), one per item.
+
+    ``mode`` overrides ``normalization.mode``; ``"file"`` normalises every item alone,
+    shrunk towards ``prior`` by the deployed per-stream prior: what a fresh stream
+    does with a lone file (the input of file members)."""
     norm = cfg["normalization"]
-    mode = norm["mode"]
+    mode = mode or norm["mode"]
     feats = [it.x for it in items]
     if mode == "global":
         per = [prior] * len(items)
+    elif mode == "file":
+        frames = norm.get("stream_prior_frames") or norm["prior_frames"]
+        per = [fit_groups([x], [0], prior=prior, prior_frames=frames,
+                          mean_weight=norm["mean_weight"])[0] for x in feats]
     else:
         keys = [it.group if mode == "speaker" else f"{it.corpus}#{it.group.partition('#')[2]}"
                 for it in items]
@@ -227,6 +244,15 @@ def speaker_split(items: list[Item], fraction: float, seed: int) -> tuple[list[i
     val = [i for i, it in enumerate(items) if it.speaker in val_speakers and "#aug" not in it.group]
     train = [i for i, it in enumerate(items) if it.speaker not in val_speakers]
     return train, val
+
+
+def file_split(items: list[Item], fraction: float, seed: int) -> tuple[list[int], list[int]]:
+    """Indices (train, validation): whole files (with their augmented copies) held out,
+    per corpus. File members validate this way: held-out speakers stopped them after a
+    few epochs, and they answer lone files, where knowing the speaker does not apply."""
+    as_files = [dataclasses.replace(it, speaker="file:" + it.uid.partition("#")[0])
+                for it in items]
+    return speaker_split(as_files, fraction, seed)
 
 
 # --------------------------------------------------------------------------- loop
@@ -441,32 +467,48 @@ class Member:
     history: list
     train_idx: list[int]
     val_idx: list[int]
+    context: str = "speaker"  # how its inputs were normalised: "speaker" or "file"
+    report: dict | None = None  # validation metrics on its own inputs
 
 
 def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int], cfg: dict,
-                 out_dir: Path | None = None, progress: bool = True, log=None) -> list[Member]:
+                 out_dir: Path | None = None, progress: bool = True, log=None,
+                 prior: Stats | None = None) -> list[Member]:
     """Train ``train.ensemble`` members on ``pool_idx``. Member k uses seed ``seed + k``
     for its initialisation, batch order and validation speakers (:func:`speaker_split`
     of the pool), so members differ in which speakers stop and calibrate them, and
-    together use every speaker for training."""
+    together use every speaker for training.
+
+    Then ``train.file_ensemble`` file members (seeds ``seed + j``): inputs normalised
+    file by file (:func:`normalise_items` mode ``file``, which needs ``prior``),
+    validated on held-out files (:func:`file_split`)."""
     k_members = int(cfg["train"].get("ensemble", 1))
+    n_file = int(cfg["train"].get("file_ensemble", 0))
     if k_members < 1:
         raise ValueError(f"train.ensemble must be >= 1, not {k_members}")
+    if n_file and prior is None:
+        raise ValueError("file members need the normalisation prior")
+    file_inputs = normalise_items(items, cfg, prior, mode="file") if n_file else None
     pool = [items[i] for i in pool_idx]
+    fraction = float(cfg["data"]["val_fraction"])
+    plan = [("speaker", k) for k in range(k_members)] + [("file", j) for j in range(n_file)]
     members = []
-    for k in range(k_members):
+    for n, (context, k) in enumerate(plan):
         sub = copy.deepcopy(cfg)
         sub["train"]["seed"] = int(cfg["train"]["seed"]) + k
-        tr, va = speaker_split(pool, float(cfg["data"]["val_fraction"]), sub["train"]["seed"])
+        split = speaker_split if context == "speaker" else file_split
+        own = inputs if context == "speaker" else file_inputs
+        tr, va = split(pool, fraction, sub["train"]["seed"])
         tr = [pool_idx[i] for i in tr]
         va = [pool_idx[i] for i in va]
         member_dir = None
         if out_dir is not None:
-            member_dir = out_dir if k_members == 1 else out_dir / f"member{k}"
+            member_dir = out_dir if len(plan) == 1 else out_dir / f"member{n}"
             member_dir.mkdir(parents=True, exist_ok=True)
-        model, temperature, history = fit(items, inputs, tr, va, sub, member_dir, progress, log,
-                                          member=k if k_members > 1 else None)
-        members.append(Member(model, temperature, history, tr, va))
+        model, temperature, history = fit(items, own, tr, va, sub, member_dir, progress, log,
+                                          member=n if len(plan) > 1 else None)
+        report = validation_report(model, own, items, va, temperature) if va else None
+        members.append(Member(model, temperature, history, tr, va, context, report))
     return members
 
 
@@ -521,38 +563,49 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
     log = open(out_dir / "metrics.jsonl", "w", encoding="utf-8") if rank == 0 else None
     try:
         members = fit_ensemble(items, inputs, every, cfg, out_dir if rank == 0 else None,
-                               progress, log)
+                               progress, log, prior)
     finally:
         if log is not None:
             log.close()
-    summary = {"members": len(members), "train_utterances": len(members[0].train_idx),
+    summary: dict = {"members": len(members),
+               "file_members": sum(m.context == "file" for m in members),
+               "train_utterances": len(members[0].train_idx),
                "val_utterances": len(members[0].val_idx), "epochs": [len(m.history) for m in members],
                "seconds": round(time.perf_counter() - started, 1),
                "world_size": world, "skipped_files": len(errors)}
     if len(members) == 1:
         summary["epochs"] = summary["epochs"][0]
-    reports = [validation_report(m.model, inputs, items, m.val_idx, m.temperature)
-               for m in members if m.val_idx]
-    if reports:
-        # each member on its own held-out speakers (the others may have trained on them)
-        summary["validation"] = reports[0] if len(reports) == 1 else {
-            "ua": float(np.mean([r["ua"] for r in reports])),
-            "wa": float(np.mean([r["wa"] for r in reports])),
-            "ece": float(np.mean([r["ece"] for r in reports])),
-            "ece_uncalibrated": float(np.mean([r["ece_uncalibrated"] for r in reports])),
-            "temperature": [r["temperature"] for r in reports], "members": reports}
+    # each member on its own held-out speakers (the others may have trained on them);
+    # file members on their held-out files, reported apart: their speakers were heard
+    for key, kind in (("validation", "speaker"), ("validation_file", "file")):
+        reports = [m.report for m in members if m.report is not None and m.context == kind]
+        if reports:
+            summary[key] = _mean_report(reports)
     norm = deployed_normalization(cfg)
     if rank == 0:
         export([m.model for m in members], out_dir / "model.npz", prior,
                cfg["features"]["decimate"], cfg["features"]["clip"],
                [m.temperature for m in members], norm, cfg["features"].get("trim_margin"),
-               training={"config": cfg, **{k: v for k, v in summary.items() if k != "validation"}},
-               metrics=summary.get("validation", {}))
+               member_context=[m.context for m in members],
+               training={"config": cfg, **{k: v for k, v in summary.items()
+                                            if not k.startswith("validation")}},
+               metrics=summary.get("validation", {}),
+               **({"metrics_file": summary["validation_file"]} if "validation_file" in summary
+                  else {}))
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if dist is not None:
         dist.barrier()
         dist.destroy_process_group()
     return summary
+
+
+def _mean_report(reports: list[dict]) -> dict:
+    """Members' validation reports as one: means, and each member's temperature."""
+    if len(reports) == 1:
+        return reports[0]
+    out = {k: float(np.mean([r[k] for r in reports]))
+           for k in ("ua", "wa", "ece", "ece_uncalibrated")}
+    return {**out, "temperature": [r["temperature"] for r in reports], "members": reports}
 
 
 def deployed_normalization(cfg: dict) -> dict:
@@ -566,9 +619,10 @@ def deployed_normalization(cfg: dict) -> dict:
     return norm
 
 
-def runtime_of(model, prior: Stats, cfg: dict, temperature):
+def runtime_of(model, prior: Stats, cfg: dict, temperature, member_context=None):
     """The numpy runtime for a freshly trained model or ensemble (a list of models,
-    one temperature each; used by the protocol runners)."""
+    one temperature each, and their ``member_context``; used by the protocol runners)."""
     norm = deployed_normalization(cfg)
     return to_runtime(model, prior, cfg["features"]["decimate"], cfg["features"]["clip"],
-                      temperature, norm, cfg["features"].get("trim_margin"))
+                      temperature, norm, cfg["features"].get("trim_margin"),
+                      member_context=member_context)

@@ -67,3 +67,33 @@ def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 3 and "speaker" in err[0] and "model file not found" in err[1]
     assert all(line.startswith("speaker_context: ") for line in err)
+
+
+def test_answer_picks_the_member_kind(tmp_path):
+    """On a model of both kinds, `answer` forces one kind; `auto` follows the frames heard."""
+    from ser.export import export
+    from ser.model import MultiTaskLSTM
+    from ser.normalize import Stats
+
+    torch = pytest.importorskip("torch")
+    torch.manual_seed(0)
+    d = 26
+    nets = [MultiTaskLSTM(d).eval() for _ in range(2)]
+    stats = Stats(np.zeros(d), np.ones(d), 1e5)
+    norm = {"mode": "speaker", "adapt": "speaker", "prior_frames": 300.0,
+            "file_switch_frames": 500.0}
+    both = ArousalModel.load(export(nets, tmp_path / "b.npz", stats, 4, 6.0, [1.0, 1.0], norm,
+                                    member_context=["speaker", "file"]))
+    one = {k: ArousalModel.load(export(n, tmp_path / f"{k}.npz", stats, 4, 6.0, 1.0, norm))
+           for k, n in zip(("speaker", "file"), nets)}
+    feats = _feats(both, 6)
+    spk = ["a", "a", "a", "b", "b", "b"]  # up to 600 frames per speaker: <= 400 heard besides a file
+    for context in CONTEXTS:
+        for kind in ("speaker", "file"):
+            assert np.allclose(context_p_high(both, feats, spk, context, answer=kind),
+                               context_p_high(one[kind], feats, spk, context), atol=1e-6)
+    # auto: with at most 400 < 500 frames heard, even whole speakers go to the file members
+    assert np.allclose(context_p_high(both, feats, spk, "speaker"),
+                       context_p_high(one["file"], feats, spk, "speaker"), atol=1e-6)
+    with pytest.raises(ValueError, match="answer"):
+        context_p_high(both, feats, spk, "none", answer="both")

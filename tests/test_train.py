@@ -213,3 +213,48 @@ def test_balance_must_be_known(tmp_path):
     bad.write_text("train: {balance: languages}\n")
     with pytest.raises(InputError, match="train.balance"):
         train.load_config(bad)
+
+
+def test_file_members_learn_from_files_normalised_alone(tmp_path, corpus):
+    cfg = write_config(tmp_path, corpus, tmp_path / "f", epochs=2)
+    summary = train.run(cfg, {"train": {"file_ensemble": 1}}, progress=False)
+    assert summary["members"] == 2 and summary["file_members"] == 1
+    assert summary["validation"]["ua"] >= 0 and summary["validation_file"]["ua"] >= 0
+    m = ArousalModel.load(tmp_path / "f/model.npz")
+    assert m.member_context == ("speaker", "file")
+    assert m.file_switch_frames == 1000.0
+    # the speaker member is the plain single model of the same seed
+    single = ArousalModel.load(export_single(tmp_path, corpus))
+    assert np.array_equal(single.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][0])
+    assert not np.array_equal(m.w["lstm.0.w_ih"][0], m.w["lstm.0.w_ih"][1])
+
+
+def export_single(tmp_path, corpus):
+    train.run(write_config(tmp_path, corpus, tmp_path / "one", epochs=2), progress=False)
+    return tmp_path / "one/model.npz"
+
+
+def test_file_inputs_and_file_split(corpus):
+    cfg = train.load_config(None, {"augment": {"copies": 1},
+                                   "normalization": {"stream_prior_frames": 300}})
+    items, _ = train.load_items(train.read_manifests([corpus]), cfg)
+    prior = train.pool_prior(items, range(len(items)))
+    alone = train.normalise_items(items, cfg, prior, mode="file")
+    by_speaker = train.normalise_items(items, cfg, prior)
+    assert len(alone) == len(items) and not np.allclose(alone[0], by_speaker[0])
+    # one file's input does not depend on the other files of its speaker
+    assert np.array_equal(train.normalise_items(items[:1], cfg, prior, mode="file")[0], alone[0])
+    tr, va = train.file_split(items, 0.25, 0)
+    held = {items[i].uid.partition("#")[0] for i in va}
+    assert held and all("#aug" not in items[i].group for i in va)
+    assert not held & {items[i].uid.partition("#")[0] for i in tr}  # copies go with their file
+    assert {items[i].speaker for i in va} <= {items[i].speaker for i in tr}
+
+
+def test_ensemble_sizes_are_checked(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    for text in ("train: {file_ensemble: -1}\n", "train: {file_ensemble: two}\n",
+                 "train: {ensemble: 0}\n", "train: {file_ensemble: true}\n"):
+        bad.write_text(text)
+        with pytest.raises(InputError, match="whole number"):
+            train.load_config(bad)

@@ -41,13 +41,15 @@ def main(argv: list[str] | None = None) -> int:
             overrides.setdefault("train", {})[key] = getattr(args, key)
     summary = train.run(args.config, overrides, progress=not args.quiet)
     if os.environ.get("RANK", "0") == "0":
-        print(json.dumps({k: v for k, v in summary.items() if k != "validation"}))
-        val = summary.get("validation")
-        if val:
+        print(json.dumps({k: v for k, v in summary.items() if not k.startswith("validation")}))
+        for key, whose in (("validation", ""), ("validation_file", " (file members)")):
+            val = summary.get(key)
+            if not val:
+                continue
             temps = val["temperature"] if isinstance(val["temperature"], list) \
                 else [val["temperature"]]
             what = "validation" if len(temps) == 1 else f"validation, mean of {len(temps)} members"
-            print(f"{what}: UA {100 * val['ua']:.1f} WA {100 * val['wa']:.1f} "
+            print(f"{what}{whose}: UA {100 * val['ua']:.1f} WA {100 * val['wa']:.1f} "
                   f"ECE {val['ece_uncalibrated']:.3f} -> {val['ece']:.3f} "
                   f"(temperature {' '.join(f'{t:.2f}' for t in temps)})", file=sys.stderr)
     return 0
