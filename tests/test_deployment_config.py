@@ -28,7 +28,11 @@ def test_shipped_model_matches_its_recipe():
     assert model.hidden == recipe["model"]["hidden"] == 128
     assert model.layers == recipe["model"]["layers"] == 2
     assert model.classes == ("low", "high")
-    assert model.members == int(recipe["train"].get("ensemble", 1))
+    speaker, file = int(recipe["train"].get("ensemble", 1)), int(recipe["train"].get("file_ensemble", 0))
+    assert model.members == speaker + file
+    assert model.member_context == ("speaker",) * speaker + ("file",) * file
+    if file:
+        assert model.file_switch_frames == float(recipe["normalization"]["file_switch_frames"])
     assert len(model.temperatures) == model.members
     trained = {name for name, weight in recipe["tasks"].items() if weight > 0}
     assert "arousal" in trained and trained <= set(model.heads)

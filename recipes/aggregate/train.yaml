@@ -16,6 +16,7 @@ normalization:
   mode: speaker            # unsupervised per-speaker z-norm (per stream in deployment)
   prior_frames: 3000       # training: shrink small speaker groups towards the global stats
   stream_prior_frames: 300   # exported per-stream prior (stream protocol: 300 >= 1000 in every run, 3000 worst)
+  file_switch_frames: 1000   # fewer frames of a speaker heard besides the utterance: the file members answer
   mean_weight: 1.0
 augment:
   copies: 2                # two perturbed copies per file: speed 0.9-1.1, gain +-6 dB, noise 10-30 dB SNR
@@ -39,6 +40,8 @@ train:
   aux_decay: 0.5           # auxiliary weights x0.5 per epoch (MODEL_CARD.md)
   ensemble: 3              # members with seeds 0, 1, 2, each early-stopped on its own speakers;
                            # probabilities averaged (LOCO: 84.1 against 81.1 for one member)
+  file_ensemble: 3         # + 3 file members: every file normalised alone, validated on held-out
+                           # files; they answer lone files and young streams (MODEL_CARD.md)
   seed: 0
   threads: 1
 output: runs/aggregate
