@@ -15,8 +15,9 @@ speaker's own unsupervised statistics (grouped on the ``speaker`` column,
 shrunk towards the model's global statistics); rows without a speaker are
 grouped by their corpus (the ``corpus`` column, else the manifest), since one
 file's own statistics would erase its arousal; ``none`` uses the global ones.
-A model with file members (:mod:`ser.runtime`) answers rows without a speaker,
-and speakers with little speech, with those members.
+A model with file members (:mod:`ser.runtime`) answers with those members the
+rows without a speaker, speakers with little speech, and everything under
+``none`` (the global statistics know nothing of any speaker).
 Unreadable files are reported and skipped, never silently.
 """
 
