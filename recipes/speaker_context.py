@@ -115,14 +115,15 @@ def main(argv: list[str] | None = None) -> int:
     feats = [feats[i] for i in keep]
     speakers = [str(rows[i]["speaker"]) for i in keep]
     y = [ev.CLASSES.index(rows[i]["arousal"]) for i in keep]
-    out = {c: ev.report(y, context_p_high(model, feats, speakers, c, answer=args.answer))["ua"]
-           for c in CONTEXTS}
+    reports = {c: ev.report(y, context_p_high(model, feats, speakers, c, answer=args.answer))
+               for c in CONTEXTS}
     if args.json:
-        print(json.dumps({"n": len(y), "ua": out}))
+        print(json.dumps({"n": len(y), "ua": {c: r["ua"] for c, r in reports.items()},
+                          "ece": {c: r["ece"] for c, r in reports.items()}}))
     else:
-        print(f"{Path(args.manifest).name}: {len(y)} utterances, UA % by speaker context")
+        print(f"{Path(args.manifest).name}: {len(y)} utterances, UA % and ECE by speaker context")
         for c in CONTEXTS:
-            print(f"  {c:<8} {100 * out[c]:5.1f}")
+            print(f"  {c:<8} {100 * reports[c]['ua']:5.1f}  {reports[c]['ece']:.3f}")
     return 0
 
 

@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
 
-from speaker_context import CONTEXTS, context_p_high  # noqa: E402
+from speaker_context import CONTEXTS, context_p_high, main  # noqa: E402
 
 from ser.runtime import ArousalModel  # noqa: E402
 
@@ -57,8 +57,6 @@ def test_unknown_context_is_refused(model):
 
 
 def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
-    from speaker_context import main
-
     no_speaker = tmp_path / "m.jsonl"
     no_speaker.write_text('{"path": "a.wav", "arousal": "high"}\n')
     assert main([str(no_speaker)]) == 2
@@ -97,3 +95,21 @@ def test_answer_picks_the_member_kind(tmp_path):
                        context_p_high(one["file"], feats, spk, "speaker"), atol=1e-6)
     with pytest.raises(ValueError, match="answer"):
         context_p_high(both, feats, spk, "none", answer="both")
+
+
+def test_json_gives_ua_and_ece_per_context(corpora_root, tmp_path, monkeypatch, capsys):
+    import json
+
+    from ser import manifest as mf
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    rows = mf.read(mf.REPO_ROOT / "data_manifests" / "emodb.jsonl")
+    rows = [r for r in rows if r["arousal"] in ("high", "low")][::20]
+    sample = tmp_path / "sample.jsonl"
+    sample.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert main([str(sample), "--data-root", str(corpora_root), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["n"] == len(rows)
+    assert set(out["ua"]) == set(out["ece"]) == set(CONTEXTS)
+    assert all(0.0 <= v <= 1.0 for part in ("ua", "ece") for v in out[part].values())
+    assert out["ua"]["speaker"] > 0.8  # seen in training: a sanity check, not a benchmark
