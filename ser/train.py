@@ -567,12 +567,12 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
     finally:
         if log is not None:
             log.close()
-    summary: dict = {"members": len(members),
-               "file_members": sum(m.context == "file" for m in members),
-               "train_utterances": len(members[0].train_idx),
-               "val_utterances": len(members[0].val_idx), "epochs": [len(m.history) for m in members],
-               "seconds": round(time.perf_counter() - started, 1),
-               "world_size": world, "skipped_files": len(errors)}
+    summary: dict = {
+        "members": len(members), "file_members": sum(m.context == "file" for m in members),
+        "train_utterances": len(members[0].train_idx), "val_utterances": len(members[0].val_idx),
+        "epochs": [len(m.history) for m in members],
+        "seconds": round(time.perf_counter() - started, 1),
+        "world_size": world, "skipped_files": len(errors)}
     if len(members) == 1:
         summary["epochs"] = summary["epochs"][0]
     # each member on its own held-out speakers (the others may have trained on them);
@@ -583,15 +583,15 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
             summary[key] = _mean_report(reports)
     norm = deployed_normalization(cfg)
     if rank == 0:
+        record = {"training": {"config": cfg, **{k: v for k, v in summary.items()
+                                                 if not k.startswith("validation")}},
+                  "metrics": summary.get("validation", {})}
+        if "validation_file" in summary:
+            record["metrics_file"] = summary["validation_file"]
         export([m.model for m in members], out_dir / "model.npz", prior,
                cfg["features"]["decimate"], cfg["features"]["clip"],
                [m.temperature for m in members], norm, cfg["features"].get("trim_margin"),
-               member_context=[m.context for m in members],
-               training={"config": cfg, **{k: v for k, v in summary.items()
-                                            if not k.startswith("validation")}},
-               metrics=summary.get("validation", {}),
-               **({"metrics_file": summary["validation_file"]} if "validation_file" in summary
-                  else {}))
+               member_context=[m.context for m in members], **record)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if dist is not None:
         dist.barrier()
