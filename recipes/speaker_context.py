@@ -14,6 +14,10 @@ contexts, from most to least (all unsupervised: labels are only scored):
     python recipes/speaker_context.py data_manifests/emovo.jsonl --model runs/no-emovo/model.npz
     python recipes/speaker_context.py data_manifests/emovo.jsonl --model M --answer speaker
 
+``--one-class`` splits every speaker into a high-only and a low-only
+pseudo-speaker (labels used to group, as a stress test): the case of a speaker
+who shows one arousal class only, which per-speaker normalisation can erase.
+
 ``--answer speaker`` (or ``file``) makes one kind of member answer every
 utterance, for a model with file members (:mod:`ser.runtime`); the default is
 the deployed choice.
@@ -47,6 +51,11 @@ CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
 
 
 ANSWERS = ("auto", "speaker", "file")
+
+
+def one_class_speakers(speakers: list[str], labels: list[str]) -> list[str]:
+    """Each speaker split by arousal label: ``spk`` -> ``spk|high`` and ``spk|low``."""
+    return [f"{s}|{a}" for s, a in zip(speakers, labels, strict=True)]
 
 
 def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[str],
@@ -97,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--answer", choices=ANSWERS, default="auto",
                    help="which members answer (a model with file members): as deployed, "
                         "or always one kind")
+    p.add_argument("--one-class", action="store_true",
+                   help="stress test: split each speaker into high-only and low-only speakers")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
     if args.model and not Path(args.model).is_file():
@@ -115,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
     feats = [feats[i] for i in keep]
     speakers = [str(rows[i]["speaker"]) for i in keep]
     y = [ev.CLASSES.index(rows[i]["arousal"]) for i in keep]
+    if args.one_class:
+        speakers = one_class_speakers(speakers, [rows[i]["arousal"] for i in keep])
     reports = {c: ev.report(y, context_p_high(model, feats, speakers, c, answer=args.answer))
                for c in CONTEXTS}
     if args.json:

@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
 
-from speaker_context import CONTEXTS, context_p_high, main  # noqa: E402
+from speaker_context import CONTEXTS, context_p_high, main, one_class_speakers  # noqa: E402
 
 from ser.runtime import ArousalModel  # noqa: E402
 
@@ -113,3 +113,10 @@ def test_json_gives_ua_and_ece_per_context(corpora_root, tmp_path, monkeypatch, 
     assert set(out["ua"]) == set(out["ece"]) == set(CONTEXTS)
     assert all(0.0 <= v <= 1.0 for part in ("ua", "ece") for v in out[part].values())
     assert out["ua"]["speaker"] > 0.8  # seen in training: a sanity check, not a benchmark
+
+
+def test_one_class_speakers_split_each_speaker_by_label():
+    got = one_class_speakers(["a", "a", "b", "a"], ["high", "low", "low", "high"])
+    assert got == ["a|high", "a|low", "b|low", "a|high"]
+    with pytest.raises(ValueError):
+        one_class_speakers(["a"], ["high", "low"])
