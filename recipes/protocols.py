@@ -89,12 +89,13 @@ def speaker_folds(speakers: list[str], k: int, seed: int = 0) -> list[list[str]]
 # --------------------------------------------------------------------------- models
 
 
-def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=()):
+def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker"):
     """P(high) for test items from an LSTM (or ``train.ensemble`` members, averaged)
     trained on train items, each member early-stopped on its own held-out speakers.
 
     With ``stream_priors`` also returns ``{prior_frames: P(high)}`` of the
-    streaming protocol (:func:`stream_p_high`) on the same test items."""
+    streaming protocol (:func:`stream_p_high`) on the same test items. ``answer="both"``
+    averages the file members too over the whole-speaker inputs (a candidate rule)."""
     import torch
 
     from ser import train
@@ -106,7 +107,7 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=()):
     # whole speakers' statistics: the speaker members answer (ser.runtime)
     p = np.mean([torch.softmax(train._logits(m.model, inputs, list(test_idx))["arousal"]
                                / m.temperature, 1)[:, 1].numpy()
-                 for m in members if m.context == "speaker"], axis=0)
+                 for m in members if answer == "both" or m.context == "speaker"], axis=0)
     if not stream_priors:
         return p
     runtime = train.runtime_of([m.model for m in members], prior, cfg,
@@ -187,7 +188,7 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
             tr = [i for i in tr if "#aug" not in items[i].group]
             p = svm_fold(items, tr, te, cfg, cache)
         else:
-            p = lstm_fold(items, tr, te, cfg, stream_priors)
+            p = lstm_fold(items, tr, te, cfg, stream_priors, cfg.get("answer", "speaker"))
             if stream_priors:
                 p, ps = p
                 for pf in stream_priors:
@@ -390,6 +391,9 @@ def main(argv=None) -> int:
                    help="override one config value (repeatable), e.g. tasks.gender=0.1")
     p.add_argument("--stream-priors", default="300,1000,3000",
                    help="prior_frames values scored by the stream protocol (comma-separated)")
+    p.add_argument("--answer", choices=("speaker", "both"), default="speaker",
+                   help="loso/loco/aggregate: members scored on whole speakers: the speaker "
+                        "members (as deployed) or both kinds averaged (trains file members)")
     p.add_argument("--tag", default="", help="suffix of the result file name (variants)")
     p.add_argument("--out", default=str(REPO / "runs" / "protocols"))
     p.add_argument("--inputs", nargs="+", default=[], metavar="RESULT.json",
@@ -419,8 +423,9 @@ def main(argv=None) -> int:
     loaded: dict = {}
     for proto, corpus, model_name, single in jobs:
         cfg = _config(args.config, single, args.epochs, args.copies, args.set)
-        if proto != "stream":  # whole-speaker statistics: file members would never answer
-            cfg["train"]["file_ensemble"] = 0
+        if proto != "stream" and args.answer == "speaker":
+            cfg["train"]["file_ensemble"] = 0  # whole-speaker statistics: they never answer
+        cfg["answer"] = args.answer
         copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
         if copies not in loaded:
             loaded[copies] = load(cfg, copies=copies)

@@ -38,3 +38,28 @@ def test_ensemble_refuses_files_of_other_items(tmp_path):
     old.write_text(json.dumps({"protocol": "loso", "result": {"ua": 0.9}}))
     with pytest.raises(SystemExit, match="without per-item predictions"):
         protocols.ensemble([old])
+
+
+def test_answer_both_averages_the_file_members_in(tmp_path, monkeypatch):
+    """`--answer both` scores whole speakers with both kinds of member, averaged."""
+    import sys
+
+    import numpy as np
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_train import make_corpus
+
+    from ser import train
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    manifest = make_corpus(tmp_path / "data", speakers=4, per_class=3)
+    cfg = train.load_config(None, {"train": {"epochs": 2, "batch_size": 8, "file_ensemble": 1},
+                                   "data": {"val_fraction": 0.34}})
+    items, _ = train.load_items(train.read_manifests([manifest]), cfg, copies=0)
+    test = [i for i, it in enumerate(items) if it.speaker == "toy_0"]
+    rest = [i for i in range(len(items)) if i not in test]
+    speaker = protocols.lstm_fold(items, rest, test, cfg, answer="speaker")
+    both = protocols.lstm_fold(items, rest, test, cfg, answer="both")
+    file_member = 2 * both - speaker  # training is seeded: the speaker member is the same
+    assert not np.allclose(both, speaker)
+    assert np.all((file_member > -1e-6) & (file_member < 1 + 1e-6))
