@@ -41,7 +41,9 @@ Test-time normalisation is per speaker (unsupervised, labels never read),
 the ``--adapt speaker`` of ``ser-eval``. There the speaker members answer, so
 ``loso``, ``loco`` and ``aggregate`` train no file members
 (``train.file_ensemble`` is set to 0); ``stream`` trains them, since a young
-stream's first utterances are theirs.
+stream's first utterances are theirs. ``--answer both`` trains them for the other
+protocols too and averages them with the speaker members on whole speakers (a
+candidate rule, not the deployed one).
 """
 
 from __future__ import annotations
