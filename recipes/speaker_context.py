@@ -18,9 +18,9 @@ contexts, from most to least (all unsupervised: labels are only scored):
 pseudo-speaker (labels used to group, as a stress test): the case of a speaker
 who shows one arousal class only, which per-speaker normalisation can erase.
 
-``--answer speaker`` (or ``file``) makes one kind of member answer every
-utterance, for a model with file members (:mod:`ser.runtime`); the default is
-the deployed choice.
+``--answer speaker`` (or ``file``, or ``both`` averaged) makes those members
+answer every utterance, for a model with file members (:mod:`ser.runtime`); the
+default is the deployed choice.
 
 Use a model that has not heard the manifest's corpus (e.g. the aggregate recipe
 with that corpus left out of ``data.train``): on seen data every context scores high.
@@ -50,7 +50,7 @@ from ser.runtime import ArousalModel  # noqa: E402
 CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
 
 
-ANSWERS = ("auto", "speaker", "file")
+ANSWERS = ("auto", "speaker", "file", "both")
 
 
 def one_class_speakers(speakers: list[str], labels: list[str]) -> list[str]:
@@ -64,7 +64,7 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
 
     ``answer``: which members answer, for a model with file members: ``auto`` as
     deployed (by the frames heard of the speaker, :mod:`ser.runtime`), or always the
-    ``speaker`` or the ``file`` members (to compare the two kinds)."""
+    ``speaker`` members, the ``file`` members, or ``both`` (to compare them)."""
     if answer not in ANSWERS:
         raise ValueError(f"answer must be one of {', '.join(ANSWERS)}, not {answer!r}")
     heard = None
@@ -92,9 +92,7 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
             stats[n] = s.stats()
     else:
         raise ValueError(f"context must be one of {', '.join(CONTEXTS)}, not {context!r}")
-    if answer != "auto":
-        heard = np.full(len(feats), np.inf if answer == "speaker" else 0.0)
-    return model.p_high(feats, stats, heard)
+    return model.p_high(feats, stats, heard, None if answer == "auto" else answer)
 
 
 @cli_guard("speaker_context")
@@ -105,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data-root", help="folder that relative manifest paths start from")
     p.add_argument("--answer", choices=ANSWERS, default="auto",
                    help="which members answer (a model with file members): as deployed, "
-                        "or always one kind")
+                        "or always one kind, or both averaged")
     p.add_argument("--one-class", action="store_true",
                    help="stress test: split each speaker into high-only and low-only speakers")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")

@@ -55,7 +55,8 @@ its K members (all members share ``norm.*`` and the input pipeline). When
 ``member_context`` holds both kinds, only one kind's members are averaged for an
 utterance: the ``file`` members where its statistics hold fewer than
 ``normalization.file_switch_frames`` active frames of its speaker besides its
-own, the ``speaker`` members otherwise (:meth:`ser.runtime.ArousalModel.predict`).
+own, the ``speaker`` members otherwise, or all K when
+``normalization.speaker_answer`` is ``"both"`` (:meth:`ser.runtime.ArousalModel.predict`).
 """
 
 from __future__ import annotations

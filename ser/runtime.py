@@ -17,10 +17,12 @@ every file normalised alone. Which kind answers depends on what the statistics
 of an utterance know of its speaker: with fewer than ``file_switch_frames``
 frames heard besides the utterance itself (a lone file, a young stream, the
 global or a corpus's statistics) the file members answer, otherwise the speaker
-members. Why: speaker-normalised networks are the best when the speaker is
-known and poor on lone files, whose own statistics erase their level; the file
-members are the reverse. Only one kind runs per utterance, so the cost per
-utterance is that of one kind's members.
+members, or with ``speaker_answer: both`` all members averaged. Why:
+speaker-normalised networks are the best when the speaker is known and poor on
+lone files, whose own statistics erase their level; the file members are the
+reverse, and also hold up better for a speaker who shows one arousal class only,
+whose own statistics erase it (averaging both kinds keeps the first and gains
+much of the second).
 
 Utterances are sorted by length and run in padded batches, so a 10-minute
 file of a few hundred utterances costs a few dozen matrix products per step.
@@ -140,6 +142,9 @@ class ArousalModel:
         self.mean_weight = float(norm.get("mean_weight", 1.0))
         self.adapt_default = norm.get("adapt", "speaker")
         self.file_switch_frames = float(norm.get("file_switch_frames", 0.0))
+        self.speaker_answer = norm.get("speaker_answer", "speaker")
+        if self.speaker_answer not in ("speaker", "both"):
+            raise ValueError("normalization.speaker_answer must be speaker or both")
         contexts = config.get("member_context") or ["speaker"] * self.members
         if len(contexts) != self.members or not set(contexts) <= set(MEMBER_CONTEXTS):
             raise ValueError(f"member_context must give speaker or file for each of the "
@@ -278,19 +283,22 @@ class ArousalModel:
         return out
 
     def answering(self, heard: Sequence[float]) -> list[str]:
-        """The member kind that answers each utterance, from the frames heard of its speaker."""
+        """The members that answer each utterance, from the frames heard of its speaker:
+        ``file``, ``speaker``, or ``both`` (all members averaged)."""
         if not self._kinds:
             return [self.member_context[0]] * len(heard)
-        return ["file" if h < self.file_switch_frames else "speaker" for h in heard]
+        known = self.speaker_answer
+        return ["file" if h < self.file_switch_frames else known for h in heard]
 
     def predict(self, features_list: Sequence[np.ndarray],
                 stats: Stats | Sequence[Stats] | None = None,
-                heard: Sequence[float] | None = None) -> np.ndarray:
+                heard: Sequence[float] | None = None, answer: str | None = None) -> np.ndarray:
         """P(class) per utterance, shape (n, 2), columns in ``self.classes`` order
         (low, high). ``stats``: None uses the model's global statistics; one
         Stats for all utterances, or one per utterance (speaker / stream).
         ``heard``: frames of each speaker's speech behind its statistics besides the
-        utterance (:meth:`heard_frames` when None); it picks the answering members."""
+        utterance (:meth:`heard_frames` when None); it picks the answering members,
+        unless ``answer`` (``speaker``, ``file`` or ``both``) names them for all."""
         if stats is None or isinstance(stats, Stats):
             per = [stats] * len(features_list)
         else:
@@ -298,16 +306,21 @@ class ArousalModel:
         inputs = [self.prepare(f, s) for f, s in zip(features_list, per, strict=True)]
         if not self._kinds:
             return self.forward(inputs)["arousal"]
-        if heard is None:
-            heard = self.heard_frames(features_list, per)
-        kinds = self.answering(heard)
+        if answer is not None:
+            if answer not in ("speaker", "file", "both"):
+                raise ValueError(f"answer must be speaker, file or both, not {answer!r}")
+            kinds = [answer] * len(inputs)
+        else:
+            if heard is None:
+                heard = self.heard_frames(features_list, per)
+            kinds = self.answering(heard)
         out = np.zeros((len(inputs), len(self.classes)), np.float32)
-        for kind, part in self._kinds.items():
+        for kind, part in {**self._kinds, "both": self}.items():
             idx = [n for n, k in enumerate(kinds) if k == kind]
             if idx:
                 out[idx] = part.forward([inputs[n] for n in idx])["arousal"]
         return out
 
     def p_high(self, features_list: Sequence[np.ndarray], stats=None,
-               heard: Sequence[float] | None = None) -> np.ndarray:
-        return self.predict(features_list, stats, heard)[:, self.classes.index("high")]
+               heard: Sequence[float] | None = None, answer: str | None = None) -> np.ndarray:
+        return self.predict(features_list, stats, heard, answer)[:, self.classes.index("high")]

@@ -260,3 +260,27 @@ def test_a_young_stream_is_answered_by_the_file_members(tmp_path):
                         "speaker" if np.allclose(p, spk.predict([x], s), atol=1e-6) else "?")
     # heard before each utterance: 0, 100, 200, 300 frames; the switch is at 150
     assert answered == ["file", "file", "speaker", "speaker"]
+
+
+def test_speaker_answer_both_averages_all_members_where_the_speaker_is_known(tmp_path):
+    both, (spk, fil), stats = _two_kinds(tmp_path)
+    with np.load(tmp_path / "both.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    config = json.loads(str(arrays["config"]))
+    config["normalization"]["speaker_answer"] = "both"
+    arrays["config"] = np.array(json.dumps(config))
+    np.savez(tmp_path / "avg.npz", **arrays)
+    avg = ArousalModel.load(tmp_path / "avg.npz")
+    rng = np.random.default_rng(11)
+    feats = [rng.normal(size=(80, D)).astype(np.float32)]
+    own = Stats(feats[0].mean(0), feats[0].std(0) + 0.5, 80.0)
+    wide = Stats(own.mean, own.std, 5000.0)
+    want = (spk.predict(feats, wide) + fil.predict(feats, wide)) / 2
+    assert np.abs(avg.predict(feats, wide) - want).max() < 1e-6  # known speaker: all members
+    assert np.abs(avg.predict(feats, own) - fil.predict(feats, own)).max() < 1e-6  # unheard
+    assert np.abs(both.predict(feats, wide, answer="both") - want).max() < 1e-6
+    config["normalization"]["speaker_answer"] = "most"
+    arrays["config"] = np.array(json.dumps(config))
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(InputError, match="speaker_answer"):
+        ArousalModel.load(tmp_path / "bad.npz")

@@ -93,8 +93,12 @@ def test_answer_picks_the_member_kind(tmp_path):
     # auto: with at most 400 < 500 frames heard, even whole speakers go to the file members
     assert np.allclose(context_p_high(both, feats, spk, "speaker"),
                        context_p_high(one["file"], feats, spk, "speaker"), atol=1e-6)
+    # both: the mean of the two kinds' probabilities
+    mean = (context_p_high(one["speaker"], feats, spk, "speaker")
+            + context_p_high(one["file"], feats, spk, "speaker")) / 2
+    assert np.allclose(context_p_high(both, feats, spk, "speaker", answer="both"), mean, atol=1e-6)
     with pytest.raises(ValueError, match="answer"):
-        context_p_high(both, feats, spk, "none", answer="both")
+        context_p_high(both, feats, spk, "none", answer="all")
 
 
 def test_json_gives_ua_and_ece_per_context(corpora_root, tmp_path, monkeypatch, capsys):

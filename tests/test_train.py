@@ -251,6 +251,13 @@ def test_file_inputs_and_file_split(corpus):
     assert {items[i].speaker for i in va} <= {items[i].speaker for i in tr}
 
 
+def test_speaker_answer_is_checked(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("normalization: {speaker_answer: most}\n")
+    with pytest.raises(InputError, match="speaker_answer"):
+        train.load_config(bad)
+
+
 def test_ensemble_sizes_are_checked(tmp_path):
     bad = tmp_path / "bad.yaml"
     for text in ("train: {file_ensemble: -1}\n", "train: {file_ensemble: two}\n",
