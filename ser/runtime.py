@@ -21,8 +21,9 @@ members, or with ``speaker_answer: both`` all members averaged. Why:
 speaker-normalised networks are the best when the speaker is known and poor on
 lone files, whose own statistics erase their level; the file members are the
 reverse, and also hold up better for a speaker who shows one arousal class only,
-whose own statistics erase it (averaging both kinds keeps the first and gains
-much of the second).
+whose own statistics erase it. (Averaging both kinds kept held-out corpora's
+score and gained much on such speakers, but lost within a corpus: the shipped
+model does not; model card.)
 
 Utterances are sorted by length and run in padded batches, so a 10-minute
 file of a few hundred utterances costs a few dozen matrix products per step.
