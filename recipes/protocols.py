@@ -177,7 +177,7 @@ def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
 # --------------------------------------------------------------------------- protocols
 
 
-def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
+def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="speaker"):
     """folds: list of (train_idx, test_idx); returns aggregated report over all test items
     (with ``stream_priors``, LSTM only: ``rep["stream"][prior_frames]`` reports too)."""
     cache: dict = {}
@@ -190,7 +190,7 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
             tr = [i for i in tr if "#aug" not in items[i].group]
             p = svm_fold(items, tr, te, cfg, cache)
         else:
-            p = lstm_fold(items, tr, te, cfg, stream_priors, cfg.get("answer", "speaker"))
+            p = lstm_fold(items, tr, te, cfg, stream_priors, answer)
             if stream_priors:
                 p, ps = p
                 for pf in stream_priors:
@@ -217,7 +217,7 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=()):
     return rep
 
 
-def loso(items, corpus, model_name, cfg, k, with_others: bool = False):
+def loso(items, corpus, model_name, cfg, k, with_others: bool = False, answer="speaker"):
     """Speaker folds within ``corpus``; ``with_others`` adds every other corpus to
     each fold's training set (aggregated corpora; the test speakers stay unheard)."""
     idx = [i for i, it in enumerate(items) if it.corpus == corpus]
@@ -228,17 +228,17 @@ def loso(items, corpus, model_name, cfg, k, with_others: bool = False):
         tr = [i for i in idx if items[i].speaker not in held] + others
         te = [i for i in idx if items[i].speaker in held and "#aug" not in items[i].group]
         folds.append((tr, te))
-    return _run_folds(items, folds, model_name, cfg, f"loso {corpus}")
+    return _run_folds(items, folds, model_name, cfg, f"loso {corpus}", answer=answer)
 
 
-def loco(items, model_name, cfg, stream_priors=()):
+def loco(items, model_name, cfg, stream_priors=(), answer="speaker"):
     out = {}
     corpora = sorted({it.corpus for it in items})
     for corpus in corpora:
         tr = [i for i, it in enumerate(items) if it.corpus != corpus]
         te = [i for i, it in enumerate(items) if it.corpus == corpus and "#aug" not in it.group]
         out[corpus] = _run_folds(items, [(tr, te)], model_name, cfg, f"loco {corpus}",
-                                 stream_priors)
+                                 stream_priors, answer)
     out["mean_ua"] = float(np.mean([out[c]["ua"] for c in corpora]))
     if stream_priors:
         out["stream_mean_ua"] = {f"{pf:g}": float(np.mean([out[c]["stream"][f"{pf:g}"]["ua"]
@@ -260,7 +260,7 @@ def _set(cfg: dict, assignment: str) -> None:
     cfg[parts[0]][parts[1]] = yaml.safe_load(value)
 
 
-def aggregate(items, model_name, cfg, k):
+def aggregate(items, model_name, cfg, k, answer="speaker"):
     folds_per_corpus = {}
     for corpus in sorted({it.corpus for it in items}):
         spk = [it.speaker for it in items if it.corpus == corpus]
@@ -274,7 +274,7 @@ def aggregate(items, model_name, cfg, k):
         tr = [i for i, it in enumerate(items) if it.speaker not in held]
         te = [i for i, it in enumerate(items) if it.speaker in held and "#aug" not in it.group]
         folds.append((tr, te))
-    return _run_folds(items, folds, model_name, cfg, "aggregate")
+    return _run_folds(items, folds, model_name, cfg, "aggregate", answer=answer)
 
 
 def _config(path, single_task: bool, epochs: int | None, copies: int | None, sets=()):
@@ -427,7 +427,6 @@ def main(argv=None) -> int:
         cfg = _config(args.config, single, args.epochs, args.copies, args.set)
         if proto != "stream" and args.answer == "speaker":
             cfg["train"]["file_ensemble"] = 0  # whole-speaker statistics: they never answer
-        cfg["answer"] = args.answer
         copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
         if copies not in loaded:
             loaded[copies] = load(cfg, copies=copies)
@@ -439,14 +438,14 @@ def main(argv=None) -> int:
         name += f"-{args.tag}" if args.tag else ""
         if proto == "loso":
             k = args.folds if args.folds is not None else (6 if corpus == "ravdess" else 0)
-            rep = loso(items, corpus, model_name, cfg, k, args.with_others)
+            rep = loso(items, corpus, model_name, cfg, k, args.with_others, args.answer)
         elif proto == "loco":
-            rep = loco(items, model_name, cfg)
+            rep = loco(items, model_name, cfg, answer=args.answer)
         elif proto == "stream":
             priors = [float(v) for v in args.stream_priors.split(",") if v.strip()]
-            rep = loco(items, model_name, cfg, priors if model_name == "lstm" else ())
+            rep = loco(items, model_name, cfg, priors if model_name == "lstm" else (), args.answer)
         else:
-            rep = aggregate(items, model_name, cfg, args.folds or 5)
+            rep = aggregate(items, model_name, cfg, args.folds or 5, args.answer)
         record = {"protocol": proto, "corpus": corpus, "model": variant, "config": args.config,
                   "with_others": bool(args.with_others and proto == "loso"),
                   "epochs": cfg["train"]["epochs"], "copies": copies, "sets": args.set,

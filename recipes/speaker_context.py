@@ -48,8 +48,6 @@ from ser.normalize import fit_groups  # noqa: E402
 from ser.runtime import ArousalModel  # noqa: E402
 
 CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
-
-
 ANSWERS = ("auto", "speaker", "file", "both")
 
 
@@ -108,9 +106,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="stress test: split each speaker into high-only and low-only speakers")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
-    if args.model and not Path(args.model).is_file():
-        raise InputError(args.model, "model file not found")
-    model = ArousalModel.load(args.model)
+    model = ArousalModel.load(args.model)  # a missing or bad file: InputError, one line
     rows = mf.read(args.manifest, require=("path", "arousal", "speaker"), strict=False)
     rows = [r for r in rows if r.get("arousal") in ev.CLASSES]
     if not rows:
