@@ -18,6 +18,11 @@ contexts, from most to least (all unsupervised: labels are only scored):
 pseudo-speaker (labels used to group, as a stress test): the case of a speaker
 who shows one arousal class only, which per-speaker normalisation can erase.
 
+``--keep-offset F`` keeps that share of each speaker's mean offset from the
+manifest's speakers pooled (one session, :meth:`ArousalModel.session`) in the
+speaker and stream contexts; the streams then share that session and take turns,
+one utterance each, as the children of one game do.
+
 ``--answer speaker`` (or ``file``, or ``both`` averaged) makes those members
 answer every utterance, for a model with file members (:mod:`ser.runtime`); the
 default is the deployed choice.
@@ -56,6 +61,19 @@ def one_class_speakers(speakers: list[str], labels: list[str]) -> list[str]:
     return [f"{s}|{a}" for s, a in zip(speakers, labels, strict=True)]
 
 
+def turns(order: list[int], speakers: list[str]) -> list[int]:
+    """``order`` (speaker by speaker) interleaved: each speaker's next utterance in turn."""
+    queues: dict[str, list[int]] = {}
+    for n in order:
+        queues.setdefault(speakers[n], []).append(n)
+    out: list[int] = []
+    while any(queues.values()):
+        for q in queues.values():
+            if q:
+                out.append(q.pop(0))
+    return out
+
+
 def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[str],
                    context: str, seed: int = 0, answer: str = "auto") -> np.ndarray:
     """P(high) per utterance when the model knows ``context`` of each speaker.
@@ -68,13 +86,13 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
     heard = None
     if context == "none":
         stats = [None] * len(feats)
-    elif context in ("speaker", "corpus"):
-        groups = speakers if context == "speaker" else ["all"] * len(feats)
-        table = fit_groups(feats, groups, prior=model.stats, prior_frames=model.prior_frames,
-                           mean_weight=model.mean_weight)
-        stats = [table[g] for g in groups]
-        if context == "corpus":  # as in ser-eval: a corpus group tells nothing of the speaker
-            heard = np.zeros(len(feats))
+    elif context == "speaker":
+        stats = model.group_stats(feats, speakers, sessions=["all"] * len(feats))
+    elif context == "corpus":
+        table = fit_groups(feats, ["all"] * len(feats), prior=model.stats,
+                           prior_frames=model.prior_frames, mean_weight=model.mean_weight)
+        stats = [table["all"]] * len(feats)
+        heard = np.zeros(len(feats))  # as in ser-eval: a corpus tells nothing of the speaker
     elif context == "file":
         stats = []
         for x in feats:
@@ -84,9 +102,13 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
     elif context == "stream":
         stats = [None] * len(feats)
         streams: dict[str, object] = {}
-        for n in stream_order(speakers, seed):  # the protocols' order
-            s = streams.setdefault(speakers[n], model.normalizer())
-            s.running.update(feats[n])
+        session = model.session()
+        order = stream_order(speakers, seed)  # the protocols' order
+        if session is not None:
+            order = turns(order, speakers)
+        for n in order:
+            s = streams.setdefault(speakers[n], model.normalizer(session))
+            s.update(feats[n])
             stats[n] = s.stats()
     else:
         raise ValueError(f"context must be one of {', '.join(CONTEXTS)}, not {context!r}")
@@ -104,9 +126,16 @@ def main(argv: list[str] | None = None) -> int:
                         "or always one kind, or both averaged")
     p.add_argument("--one-class", action="store_true",
                    help="stress test: split each speaker into high-only and low-only speakers")
+    p.add_argument("--keep-offset", type=float, default=None, metavar="F",
+                   help="keep this share (0-1) of each speaker's offset from the pooled "
+                        "speakers (speaker and stream contexts; default: the model's, 0)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
+    if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
+        raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     model = ArousalModel.load(args.model)  # a missing or bad file: InputError, one line
+    if args.keep_offset is not None:
+        model.keep_offset = args.keep_offset
     rows = mf.read(args.manifest, require=("path", "arousal", "speaker"), strict=False)
     rows = [r for r in rows if r.get("arousal") in ev.CLASSES]
     if not rows:

@@ -130,7 +130,6 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
     """Run ``model`` (an ArousalModel; default: the shipped one) over ``manifest``."""
     from ser import manifest as mf
     from ser.features import FeatureCache
-    from ser.normalize import fit_groups
     from ser.runtime import ArousalModel
 
     if adapt not in ("none", "speaker"):
@@ -152,9 +151,7 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
     if adapt == "speaker" and feats:
         speakers = [r.get("speaker") or f"corpus:{c}" for r, c in zip(labelled, corpora)]
         no_speaker = sum(not r.get("speaker") for r in labelled)
-        table = fit_groups(feats, speakers, prior=model.stats, prior_frames=model.prior_frames,
-                           mean_weight=model.mean_weight)
-        stats = [table[s] for s in speakers]
+        stats = model.group_stats(feats, speakers, sessions=corpora)  # a corpus: one session
         # a corpus group's statistics are not a speaker's: nothing of the speaker is heard
         heard = model.heard_frames(feats, stats)
         heard[[not r.get("speaker") for r in labelled]] = 0.0

@@ -57,6 +57,9 @@ utterance: the ``file`` members where its statistics hold fewer than
 ``normalization.file_switch_frames`` active frames of its speaker besides its
 own, the ``speaker`` members otherwise, or all K when
 ``normalization.speaker_answer`` is ``"both"`` (:meth:`ser.runtime.ArousalModel.predict`).
+``normalization.keep_offset`` (optional, default 0; inference only) is the share of a
+speaker's mean offset from its session's pooled statistics that normalisation keeps
+(:meth:`ser.runtime.ArousalModel.session`).
 """
 
 from __future__ import annotations

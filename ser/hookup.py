@@ -219,12 +219,16 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                 filter_config: FilterConfig | None = None,
                 meta: Mapping[str, object] | None = None,
                 observation_files: Mapping[str, str] | None = None,
-                should_stop: Callable[[], bool] | None = None) -> SessionResult:
+                should_stop: Callable[[], bool] | None = None,
+                keep_offset: float | None = None) -> SessionResult:
     """Replay each child's microphone file through the recogniser into the planning loop.
 
     ``observation_files`` (child -> JSON Lines of observations) adds recorded
     sensors of any other kind (faces, pose) beside or instead of microphones.
     ``should_stop`` is polled by the loop between happenings (a signal flag).
+    ``keep_offset`` (default: the model's, 0) keeps that share of each child's mean
+    offset from the children's pooled statistics (:meth:`ArousalModel.session`), so a
+    child who is bored all game is not normalised into an average one.
     """
     state = model.initial_state()
     observation_files = dict(observation_files or {})
@@ -257,8 +261,18 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
             # one chunk per tick of the loop; the loop's clock does the pacing
             return FileSource(path, chunk_seconds=config.tick, speed=0.0)
 
-    sensors = [SpeechSensor(child, source_factory(path), recognizer.stream(),
-                            filter_config=filter_config)
+    arousal_model = getattr(recognizer, "model", None)
+    if keep_offset is not None and arousal_model is not None:
+        if not 0.0 <= keep_offset < 1.0:
+            raise InputError("--keep-offset", f"must be in [0, 1), not {keep_offset:g}")
+        arousal_model.keep_offset = float(keep_offset)
+    session = arousal_model.session() if arousal_model is not None else None
+
+    def stream():  # with a session, the children's streams pool their statistics
+        return recognizer.stream() if session is None else \
+            recognizer.stream(arousal_model.normalizer(session))
+
+    sensors = [SpeechSensor(child, source_factory(path), stream(), filter_config=filter_config)
                for child, path in sorted(mics.items())] + others
     log = log or EventLog()
     loop = Loop(model, make_clock(speed), log, sensors, config, specs, meta=meta,

@@ -16,11 +16,17 @@ utterance's loud frames), so leading silence does not shift the statistics.
 
 Speakers who only ever show one arousal class are the trap of per-speaker
 normalisation: subtracting their own mean erases part of what sets them apart.
-Two guards, both configurable: group statistics are shrunk towards the global
+Three guards, all configurable: group statistics are shrunk towards the global
 ones with a prior of ``prior_frames`` frames (so small groups and young
-streams stay close to the global scale), and ``mean_weight`` < 1 removes only
+streams stay close to the global scale); ``mean_weight`` < 1 removes only
 part of the group's mean offset from the global mean while still equalising
-scale (the group's std is always used).
+scale (the group's std is always used); and with a *session* (speakers recorded
+together: the children of one game, a corpus's speakers) the reference is the
+session's pooled statistics instead of the global ones
+(:func:`fit_session_groups`, :class:`Session`). A session shares the
+microphones and the room, so a child's offset from the other children is
+mostly the child, where an offset from the training corpora is mostly the
+channel.
 """
 
 from __future__ import annotations
@@ -120,6 +126,24 @@ def fit_groups(features: Sequence[np.ndarray], groups: Sequence[Hashable],
     return {g: r.stats(prior, prior_frames, mean_weight) for g, r in running.items()}
 
 
+def fit_session_groups(features: Sequence[np.ndarray], groups: Sequence[Hashable],
+                       sessions: Sequence[Hashable], prior: Stats, prior_frames: float = 0.0,
+                       mean_weight: float = 1.0) -> dict[Hashable, Stats]:
+    """Statistics per group, each shrunk towards (and its mean kept ``1 - mean_weight``
+    of the way from) its session's pooled statistics, which are shrunk towards ``prior``.
+
+    A group must lie in one session. With ``mean_weight`` 1 only the shrinkage differs
+    from :func:`fit_groups` (towards the session, not the prior)."""
+    refs = fit_groups(features, sessions, prior=prior, prior_frames=prior_frames)
+    running: dict[Hashable, RunningStats] = {}
+    home: dict[Hashable, Hashable] = {}
+    for x, g, s in zip(features, groups, sessions, strict=True):
+        if home.setdefault(g, s) != s:
+            raise ValueError(f"group {g!r} lies in two sessions ({home[g]!r}, {s!r})")
+        running.setdefault(g, RunningStats(x.shape[1])).update(x)
+    return {g: r.stats(refs[home[g]], prior_frames, mean_weight) for g, r in running.items()}
+
+
 def normalize_grouped(features: Sequence[np.ndarray], groups: Sequence[Hashable],
                       prior: Stats | None = None, prior_frames: float = 0.0,
                       mean_weight: float = 1.0) -> list[np.ndarray]:
@@ -128,23 +152,47 @@ def normalize_grouped(features: Sequence[np.ndarray], groups: Sequence[Hashable]
     return [table[g].apply(x) for x, g in zip(features, groups, strict=True)]
 
 
+class Session:
+    """Pooled running statistics of the streams recorded together (one per child of a
+    game): the reference a :class:`StreamNormalizer` keeps part of its offset from."""
+
+    def __init__(self, prior: Stats, prior_frames: float = 3000.0):
+        self.prior = prior
+        self.prior_frames = float(prior_frames)
+        self.running = RunningStats(len(prior.mean))
+
+    def stats(self) -> Stats:
+        return self.running.stats(self.prior, self.prior_frames)
+
+
 class StreamNormalizer:
     """Running statistics of one stream (one child's microphone), primed by a prior.
 
     ``push(x)`` adds the utterance's frames to the stream's statistics and
     returns it normalised with them, so even the first utterance is scaled by
-    (mostly) the prior and the stream adapts as it speaks.
+    (mostly) the prior and the stream adapts as it speaks. With a ``session`` the
+    stream's frames also feed the session's, and the stream is shrunk towards the
+    session's statistics, ``mean_weight`` then keeping part of its offset from them.
     """
 
-    def __init__(self, prior: Stats, prior_frames: float = 3000.0, mean_weight: float = 1.0):
+    def __init__(self, prior: Stats, prior_frames: float = 3000.0, mean_weight: float = 1.0,
+                 session: Session | None = None):
         self.prior = prior
         self.prior_frames = float(prior_frames)
         self.mean_weight = float(mean_weight)
+        self.session = session
         self.running = RunningStats(len(prior.mean))
 
+    def update(self, x: np.ndarray) -> None:
+        """Add one utterance's frames (active ones only) to the stream and its session."""
+        self.running.update(x)
+        if self.session is not None:
+            self.session.running.update(x)
+
     def stats(self) -> Stats:
-        return self.running.stats(self.prior, self.prior_frames, self.mean_weight)
+        ref = self.prior if self.session is None else self.session.stats()
+        return self.running.stats(ref, self.prior_frames, self.mean_weight)
 
     def push(self, x: np.ndarray) -> np.ndarray:
-        self.running.update(x)
+        self.update(x)
         return self.stats().apply(x)

@@ -157,7 +157,7 @@ class StreamRecognizer:
     def classify(self, y: np.ndarray, start: float) -> UtteranceResult:
         """Classify one utterance's samples with this stream's running statistics."""
         x = features.extract(y)
-        self.normalizer.running.update(x)
+        self.normalizer.update(x)
         p_high = float(self.model.p_high([x], self.normalizer.stats())[0])
         self.utterances += 1
         label = "high" if p_high >= self.recognizer.threshold else "low"

@@ -44,7 +44,14 @@ from pathlib import Path
 import numpy as np
 
 from ser.errors import InputError
-from ser.normalize import Stats, StreamNormalizer, active_mask
+from ser.normalize import (
+    Session,
+    Stats,
+    StreamNormalizer,
+    active_mask,
+    fit_groups,
+    fit_session_groups,
+)
 
 FORMAT = "ser-arousal-lstm/2"
 FORMATS = ("ser-arousal-lstm/1", FORMAT)  # /1: one network, arrays without the member axis
@@ -141,6 +148,9 @@ class ArousalModel:
         norm = config.get("normalization", {})
         self.prior_frames = float(norm.get("prior_frames", 3000.0))
         self.mean_weight = float(norm.get("mean_weight", 1.0))
+        self.keep_offset = float(norm.get("keep_offset", 0.0))
+        if not 0.0 <= self.keep_offset < 1.0:
+            raise ValueError("normalization.keep_offset must be in [0, 1)")
         self.adapt_default = norm.get("adapt", "speaker")
         self.file_switch_frames = float(norm.get("file_switch_frames", 0.0))
         self.speaker_answer = norm.get("speaker_answer", "speaker")
@@ -190,9 +200,31 @@ class ArousalModel:
     def feature_names(self) -> list[str]:
         return list(self.config["feature_names"])
 
-    def normalizer(self) -> StreamNormalizer:
-        """Fresh per-stream statistics (one per microphone), primed with the global ones."""
-        return StreamNormalizer(self.stats, self.prior_frames, self.mean_weight)
+    def session(self) -> Session | None:
+        """Pooled statistics for the streams recorded together (the children of one
+        game), or None where the model keeps no offset from its peers (``keep_offset`` 0)."""
+        return Session(self.stats, self.prior_frames) if self.keep_offset > 0 else None
+
+    def normalizer(self, session: Session | None = None) -> StreamNormalizer:
+        """Fresh per-stream statistics (one per microphone), primed with the global ones;
+        with a ``session`` (:meth:`session`), primed with the session's and keeping
+        ``keep_offset`` of the stream's mean offset from them."""
+        if session is None:
+            return StreamNormalizer(self.stats, self.prior_frames, self.mean_weight)
+        return StreamNormalizer(self.stats, self.prior_frames, 1.0 - self.keep_offset, session)
+
+    def group_stats(self, features_list: Sequence[np.ndarray], groups: Sequence,
+                    sessions: Sequence | None = None) -> list[Stats]:
+        """Statistics per utterance from its group's (speaker's) utterances, unsupervised;
+        with ``keep_offset`` and ``sessions`` (one per utterance, e.g. its corpus), each
+        group keeps that share of its mean offset from its session's pooled statistics."""
+        if self.keep_offset > 0 and sessions is not None:
+            table = fit_session_groups(features_list, groups, sessions, self.stats,
+                                       self.prior_frames, 1.0 - self.keep_offset)
+        else:
+            table = fit_groups(features_list, groups, prior=self.stats,
+                               prior_frames=self.prior_frames, mean_weight=self.mean_weight)
+        return [table[g] for g in groups]
 
     def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
         return prepare(features, stats or self.stats, self.decimate, self.clip, self.trim_margin)

@@ -150,6 +150,8 @@ def test_no_plan_takes_a_safe_action_and_retries(tmp_path):
     (["--mic", "c1"], "CHILD=FILE"),
     (["--mic", f"kenny={EXAMPLES / 'c1.flac'}"], "not a child"),
     (["--demo", "--fail", "classify"], "ACTION@TIME"),
+    (["--demo", "--keep-offset", "1"], "--keep-offset"),
+    (["--demo", "--keep-offset", "-0.5"], "--keep-offset"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message, capsys):
     code, out, err = run_cli(args, capsys)

@@ -135,3 +135,46 @@ def test_corpus_groups_tell_the_model_nothing_of_the_speaker(tmp_path, monkeypat
     heard, want = seen["heard"], seen["want"]
     assert heard[2] == heard[3] == 0.0 and want[2] > 0  # the corpus group has frames
     assert heard[0] == want[0] > 0 and heard[1] == want[1] > 0  # speaker a's other file
+
+
+def test_keep_offset_keeps_a_quiet_speaker_below_a_loud_one(tmp_path, monkeypatch, capsys):
+    """Two speakers of one class each: their own statistics make them alike; keeping
+    half of each one's offset from the corpus's pooled statistics keeps them apart."""
+    from ser.features import FEATURE_NAMES
+    from ser.normalize import active_mask
+    from ser.runtime import ArousalModel
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    rows = []
+    for i in range(3):
+        sf.write(tmp_path / f"loud{i}.wav", _tone(260 + 20 * i, 0.5, 1.5), 16000)
+        sf.write(tmp_path / f"quiet{i}.wav", _tone(110 + 10 * i, 0.03, 1.5), 16000)
+        rows += [f"loud{i}.wav,high,loud", f"quiet{i}.wav,low,quiet"]
+    m = tmp_path / "m.csv"
+    m.write_text("path,arousal,speaker\n" + "\n".join(rows) + "\n")
+    energy = FEATURE_NAMES.index("log_energy")
+
+    def loudness(keep):  # mean normalised energy of the loud and the quiet speaker
+        model = ArousalModel.load()
+        model.keep_offset = keep
+        seen = {}
+        original = model.p_high
+
+        def spy(feats, stats=None, heard=None):
+            seen["z"] = [s.apply(x)[active_mask(x), energy].mean() for x, s in zip(feats, stats)]
+            return original(feats, stats, heard)
+
+        model.p_high = spy
+        assert ev.evaluate_manifest(m, model=model).result["n"] == 6
+        z = np.array(seen["z"])
+        return z[0::2].mean(), z[1::2].mean()
+
+    loud0, quiet0 = loudness(0.0)
+    loud, quiet = loudness(0.5)
+    assert loud - quiet > (loud0 - quiet0) + 0.5  # the loud speaker stays louder
+    assert loud > loud0 and quiet < quiet0
+    assert eval_main([str(m), "--json", "--keep-offset", "0.5"]) == 0
+    assert json.loads(capsys.readouterr().out)["keep_offset"] == 0.5
+    r = subprocess.run([sys.executable, "-m", "ser.cli.evaluate", str(m), "--keep-offset", "1"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "keep-offset" in r.stderr and "Traceback" not in r.stderr

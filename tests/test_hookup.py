@@ -193,3 +193,47 @@ def test_interrupt_flushes_the_half_heard_utterance():
     late = [e for e in log.of_type("observation") if e.get("acted_on") is False]
     assert len(late) == 1 and late[0]["start"] == pytest.approx(3.0, abs=0.2)
     assert summary["children"]["c1"]["utterances"] == 2
+
+
+class SessionModel:
+    """Records what the hookup asks of the arousal model's normalisation."""
+
+    def __init__(self, keep_offset=0.0):
+        self.keep_offset = keep_offset
+        self.normalizers = []
+
+    def session(self):
+        return object() if self.keep_offset > 0 else None
+
+    def normalizer(self, session=None):
+        self.normalizers.append(session)
+        return ("normalizer", session)
+
+
+class SessionRecognizer(FakeRecognizer):
+    def __init__(self, model):
+        self.model = model
+        self.given = []
+
+    def stream(self, normalizer=None):
+        self.given.append(normalizer)
+        return LoudnessStream()
+
+
+def test_keep_offset_gives_the_childrens_streams_one_session():
+    audio = {"c1": session("HL"), "c2": session("LL")}
+
+    def go(model, **kw):
+        rec = SessionRecognizer(model)
+        run_session(ToyModel(work=10.0), {c: c for c in audio}, speed=0, recognizer=rec,
+                    source_factory=lambda c: chunks(audio[c]), config=LoopConfig(tick=0.1), **kw)
+        return rec
+
+    plain = go(SessionModel())
+    assert plain.given == [None, None]  # no session: each stream its own, as before
+    shared = go(SessionModel(), keep_offset=0.25)
+    assert shared.model.keep_offset == 0.25
+    (_, s1), (_, s2) = shared.given
+    assert s1 is not None and s1 is s2  # both children's streams pool one session
+    with pytest.raises(InputError, match="keep-offset"):
+        go(SessionModel(), keep_offset=1.0)

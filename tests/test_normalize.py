@@ -77,3 +77,47 @@ def test_stream_converges_to_speaker_stats():
 def test_empty_without_prior_raises():
     with pytest.raises(ValueError):
         N.RunningStats(D).stats()
+
+
+def test_session_keeps_a_one_class_speakers_offset_from_its_peers():
+    rng = np.random.default_rng(5)
+    # the session: a bored child (quiet) and two others, all on the same kind of microphone
+    bored, a, b = frames(rng, 400, -1.0), frames(rng, 400, 1.0), frames(rng, 400, 0.5)
+    feats, groups = [bored, a, b], ["bored", "a", "b"]
+    prior = N.Stats(np.full(D, 10.0), np.ones(D), 1000.0)  # training corpora: another channel
+    own = N.fit_groups(feats, groups, prior=prior)
+    kept = N.fit_session_groups(feats, groups, ["game"] * 3, prior, mean_weight=0.5)
+    assert abs(own["bored"].apply(bored)[:, 1].mean()) < 0.1  # own statistics erase it
+    z = kept["bored"].apply(bored)[:, 1].mean()
+    assert z < -0.3  # still heard below the other children
+    # against the global (other channel) reference, mean_weight would have kept the channel
+    glob = N.fit_groups(feats, groups, prior=prior, mean_weight=0.5)
+    assert glob["bored"].apply(bored)[:, 1].mean() < -3.0
+    # mean_weight 1: only the shrinkage target differs from fit_groups
+    full = N.fit_session_groups(feats, groups, ["game"] * 3, prior, 0.0)
+    assert np.allclose(full["a"].mean, N.fit_groups([a], ["a"])["a"].mean)
+
+
+def test_a_group_in_two_sessions_is_refused():
+    rng = np.random.default_rng(6)
+    x = frames(rng, 50)
+    with pytest.raises(ValueError, match="two sessions"):
+        N.fit_session_groups([x, x], ["s", "s"], ["day1", "day2"], N.fit([x]))
+
+
+def test_streams_of_one_session_pool_their_statistics():
+    rng = np.random.default_rng(7)
+    prior = N.Stats(np.zeros(D), np.ones(D), 1000.0)
+    session = N.Session(prior, prior_frames=100)
+    quiet = N.StreamNormalizer(prior, 100, mean_weight=0.5, session=session)
+    loud = N.StreamNormalizer(prior, 100, mean_weight=0.5, session=session)
+    alone = N.StreamNormalizer(prior, 100)
+    for _ in range(20):
+        x, y = frames(rng, 100, -2.0), frames(rng, 100, 2.0)
+        zq = quiet.push(x)
+        loud.push(y)
+        za = alone.push(x)
+    assert session.running.n == pytest.approx(4000)
+    assert quiet.running.n == pytest.approx(2000)
+    assert zq[:, 1].mean() < -0.7  # half of its offset from the session's mean (0) kept
+    assert abs(za[:, 1].mean()) < 0.2  # alone, the stream's own statistics erase it

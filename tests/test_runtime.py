@@ -284,3 +284,32 @@ def test_speaker_answer_both_averages_all_members_where_the_speaker_is_known(tmp
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(InputError, match="speaker_answer"):
         ArousalModel.load(tmp_path / "bad.npz")
+
+
+def test_keep_offset_sessions_and_group_statistics(tmp_path):
+    from ser.normalize import fit_groups, fit_session_groups
+
+    model = ArousalModel.load()
+    assert model.keep_offset == 0.0 and model.session() is None
+    rng = np.random.default_rng(0)
+    feats = [(model.stats.mean + model.stats.std * rng.normal(s, 1.0, (150, D))).astype(np.float32)
+             for s in (-1, -1, 1, 1)]
+    groups, sessions = ["a", "a", "b", "b"], ["game"] * 4
+    plain = fit_groups(feats, groups, prior=model.stats, prior_frames=model.prior_frames)
+    got = model.group_stats(feats, groups, sessions)  # keep_offset 0: sessions change nothing
+    assert np.allclose(got[0].mean, plain["a"].mean)
+    model.keep_offset = 0.25
+    session = model.session()
+    s1, s2 = model.normalizer(session), model.normalizer(session)
+    assert s1.session is s2.session is session and s1.mean_weight == 0.75
+    assert model.normalizer().session is None  # a lone stream keeps the model's own rule
+    want = fit_session_groups(feats, groups, sessions, model.stats, model.prior_frames, 0.75)
+    got = model.group_stats(feats, groups, sessions)
+    assert np.allclose(got[0].mean, want["a"].mean) and np.allclose(got[3].std, want["b"].std)
+    assert not np.allclose(got[0].mean, plain["a"].mean)
+    # the format carries it; a value outside [0, 1) is refused on load
+    cfg = dict(model.config)
+    cfg["normalization"] = {**cfg["normalization"], "keep_offset": 1.5}
+    with pytest.raises(ValueError, match="keep_offset"):
+        ArousalModel(cfg, {k: np.asarray(v) for k, v in model.w.items()} | {
+            "norm.mean": model.stats.mean, "norm.std": model.stats.std})

@@ -10,7 +10,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
 
-from speaker_context import CONTEXTS, context_p_high, main, one_class_speakers  # noqa: E402
+from speaker_context import CONTEXTS, context_p_high, main, one_class_speakers, turns  # noqa: E402
 
 from ser.runtime import ArousalModel  # noqa: E402
 
@@ -62,8 +62,10 @@ def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
     assert main([str(no_speaker)]) == 2
     assert main([str(no_speaker), "--model", str(tmp_path / "missing.npz")]) == 2
     assert main([str(tmp_path / "missing.jsonl")]) == 2
+    assert main([str(no_speaker), "--keep-offset", "2"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 3 and "speaker" in err[0] and "model file not found" in err[1]
+    assert len(err) == 4 and "speaker" in err[0] and "model file not found" in err[1]
+    assert "--keep-offset" in err[3]
     assert all(line.startswith("speaker_context: ") for line in err)
 
 
@@ -124,3 +126,21 @@ def test_one_class_speakers_split_each_speaker_by_label():
     assert got == ["a|high", "a|low", "b|low", "a|high"]
     with pytest.raises(ValueError):
         one_class_speakers(["a"], ["high", "low"])
+
+
+def test_turns_interleave_the_speakers():
+    spk = ["a", "a", "a", "b", "c", "c"]
+    assert turns([0, 1, 2, 3, 4, 5], spk) == [0, 3, 4, 1, 5, 2]
+
+
+def test_keep_offset_changes_speaker_and_stream_contexts_only():
+    model = ArousalModel.load()
+    feats = _feats(model, 6)
+    spk = ["a", "a", "a", "b", "b", "b"]
+    before = {c: context_p_high(model, feats, spk, c) for c in CONTEXTS}
+    model.keep_offset = 0.5
+    after = {c: context_p_high(model, feats, spk, c) for c in CONTEXTS}
+    for c in ("corpus", "none", "file"):
+        assert np.allclose(before[c], after[c])
+    assert not np.allclose(before["speaker"], after["speaker"])
+    assert not np.allclose(before["stream"], after["stream"])

@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 
-from ser.errors import EXIT_INPUT_ERROR, cli_guard
+from ser.errors import EXIT_INPUT_ERROR, InputError, cli_guard
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -24,6 +24,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--model", help="exported model .npz (default: the shipped model)")
     p.add_argument("--adapt", choices=("none", "speaker"), default=None,
                    help="normalisation at test time (default: the model's own choice)")
+    p.add_argument("--keep-offset", type=float, default=None, metavar="F",
+                   help="with --adapt speaker: keep this share (0-1) of each speaker's offset "
+                        "from their corpus's pooled statistics (default: the model's, 0)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--data-root", help="folder that relative manifest paths start from")
     p.add_argument("--cache", help="feature cache folder (default $SER_CACHE or ~/.cache/ser)")
@@ -32,12 +35,17 @@ def _parser() -> argparse.ArgumentParser:
 
 @cli_guard("ser-eval")
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
+        raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     from ser.evaluate import evaluate_manifest, format_report
     from ser.features import FeatureCache
     from ser.runtime import ArousalModel
 
     model = ArousalModel.load(args.model)
+    if args.keep_offset is not None:
+        model.keep_offset = args.keep_offset
     adapt = args.adapt or model.adapt_default
     result = evaluate_manifest(args.manifest, model, adapt=adapt, data_root=args.data_root,
                                cache=FeatureCache(args.cache), progress=sys.stderr.isatty())
@@ -48,12 +56,13 @@ def main(argv: list[str] | None = None) -> int:
         keep = ("ua", "wa", "f1", "n", "ece", "confusion")
         out = {k: r[k] for k in keep}
         out["per_corpus"] = {c: {k: v[k] for k in keep} for c, v in r.get("per_corpus", {}).items()}
-        out.update(adapt=adapt, failed=len(result.failures),
+        out.update(adapt=adapt, keep_offset=model.keep_offset, failed=len(result.failures),
                    skipped_unlabelled=result.skipped_unlabelled,
                    grouped_by_corpus=result.grouped_by_corpus)
         print(json.dumps(out))
     else:
-        print(f"model: {model.source}  adapt: {adapt}")
+        print(f"model: {model.source}  adapt: {adapt}"
+              + (f"  keep offset: {model.keep_offset:g}" if model.keep_offset else ""))
         print(format_report(r))
         if result.skipped_unlabelled:
             print(f"skipped {result.skipped_unlabelled} rows without a high/low arousal label")

@@ -63,6 +63,10 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="seconds of audio per microphone read, one per tick of the loop (0.1)")
     parser.add_argument("--max-time", type=float, default=3600.0, metavar="S",
                         help="stop the loop at S seconds of its clock (3600)")
+    parser.add_argument("--keep-offset", type=float, default=None, metavar="F",
+                        help="keep this share (0-1) of each child's arousal offset from the "
+                             "other children's, against the one-class trap (default: the "
+                             "model's, 0)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     parser.add_argument("--timing", action="store_true",
                         help="add wall-clock planner times to the log (no longer reproducible)")
@@ -77,6 +81,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("give at least one --mic CHILD=FILE (or --observations), or --demo")
     if args.threshold <= 0 or args.time_limit <= 0 or args.max_time <= 0:
         parser.error("--threshold, --time-limit and --max-time must be positive")
+    if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
+        raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     if not 0.01 <= args.chunk <= 5.0:
         parser.error("--chunk must lie between 0.01 and 5 seconds")
     return args
@@ -193,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
                   "mics": {c: Path(p).name for c, p in sorted(mics.items())},
                   "speed": args.speed, "chunk": args.chunk},
-            should_stop=lambda: stop.requested)
+            should_stop=lambda: stop.requested, keep_offset=args.keep_offset)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
