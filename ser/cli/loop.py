@@ -64,9 +64,9 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--max-time", type=float, default=3600.0, metavar="S",
                         help="stop the loop at S seconds of its clock (3600)")
     parser.add_argument("--keep-offset", type=float, default=None, metavar="F",
-                        help="keep this share (0-1) of each child's arousal offset from the "
-                             "other children's, against the one-class trap (default: the "
-                             "model's, 0)")
+                        help="keep this share (0-1) of each child's offset from all the "
+                             "children's pooled statistics, against the one-class trap "
+                             "(default: the model's, 0)")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     parser.add_argument("--timing", action="store_true",
                         help="add wall-clock planner times to the log (no longer reproducible)")
