@@ -106,6 +106,9 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     prior = train.pool_prior(items, train_idx)
     inputs = train.normalise_items(items, cfg, prior)
     members = train.fit_ensemble(items, inputs, list(train_idx), cfg, progress=False, prior=prior)
+    keep = float(cfg["normalization"].get("keep_offset") or 0.0)
+    if keep > 0:  # test speakers keep that share of their offset from their corpus (ser-eval's rule)
+        inputs = session_inputs(items, inputs, test_idx, cfg, prior, keep)
     # whole speakers' statistics: the speaker members answer (ser.runtime)
     p = np.mean([torch.softmax(train._logits(m.model, inputs, list(test_idx))["arousal"]
                                / m.temperature, 1)[:, 1].numpy()
@@ -115,6 +118,25 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     runtime = train.runtime_of([m.model for m in members], prior, cfg,
                                [m.temperature for m in members], [m.context for m in members])
     return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
+
+
+def session_inputs(items, inputs, test_idx, cfg, prior, keep: float) -> list:
+    """``inputs`` with the test items re-normalised: each test speaker keeps ``keep`` of
+    its mean offset from its corpus's clean files pooled (``--keep-offset`` of ser-eval)."""
+    from ser.normalize import fit_session_groups
+    from ser.runtime import prepare
+
+    corpora = {items[i].corpus for i in test_idx}
+    pool = [i for i, it in enumerate(items) if it.corpus in corpora and "#aug" not in it.group]
+    table = fit_session_groups([items[i].x for i in pool], [items[i].group for i in pool],
+                               [items[i].corpus for i in pool], prior,
+                               cfg["normalization"]["prior_frames"], 1.0 - keep)
+    f = cfg["features"]
+    out = list(inputs)
+    for i in test_idx:
+        out[i] = prepare(items[i].x, table[items[i].group], f["decimate"], f["clip"],
+                         f.get("trim_margin"))
+    return out
 
 
 def stream_order(speakers: list[str], seed: int = 0) -> list[int]:

@@ -63,3 +63,32 @@ def test_answer_both_averages_the_file_members_in(tmp_path, monkeypatch):
     file_member = 2 * both - speaker  # training is seeded: the speaker member is the same
     assert not np.allclose(both, speaker)
     assert np.all((file_member > -1e-6) & (file_member < 1 + 1e-6))
+
+
+def test_session_inputs_keep_part_of_each_test_speakers_offset():
+    import numpy as np
+
+    from ser import features as F
+    from ser.normalize import Stats
+    from ser.train import DEFAULTS, Item, normalise_items
+
+    d = F.N_FEATURES
+    rng = np.random.default_rng(0)
+
+    def utt(shift):
+        x = rng.normal(shift, 1.0, (120, d)).astype(np.float32)
+        x[:, 0] = -20.0  # energy column constant: every frame active
+        return x
+
+    items = [Item(utt(s), {"arousal": 0}, spk, "c", g, f"{g}-{n}")
+             for n, (s, spk, g) in enumerate([(1.5, "hi", "hi"), (1.5, "hi", "hi"),
+                                              (-1.5, "lo", "lo"), (-1.5, "lo", "lo"),
+                                              (1.5, "hi", "hi#aug1")])]
+    cfg = json.loads(json.dumps(DEFAULTS))
+    cfg["normalization"]["prior_frames"] = 10.0  # the speakers, not the prior, set the scale
+    prior = Stats(np.zeros(d), np.ones(d), 1000.0)
+    inputs = normalise_items(items, cfg, prior)
+    out = protocols.session_inputs(items, inputs, [0, 2], cfg, prior, keep=0.5)
+    assert out[1] is inputs[1] and out[4] is inputs[4]  # training items untouched
+    assert out[0][:, 1].mean() > inputs[0][:, 1].mean() + 0.2  # the high speaker stays high
+    assert out[2][:, 1].mean() < inputs[2][:, 1].mean() - 0.2
