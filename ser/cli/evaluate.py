@@ -35,8 +35,7 @@ def _parser() -> argparse.ArgumentParser:
 
 @cli_guard("ser-eval")
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
+    args = _parser().parse_args(argv)
     if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
         raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     from ser.evaluate import evaluate_manifest, format_report
