@@ -131,11 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                         "speakers (speaker and stream contexts; default: the model's, 0)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
-    if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
-        raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     model = ArousalModel.load(args.model)  # a missing or bad file: InputError, one line
     if args.keep_offset is not None:
-        model.keep_offset = args.keep_offset
+        model.set_keep_offset(args.keep_offset, "--keep-offset")
     rows = mf.read(args.manifest, require=("path", "arousal", "speaker"), strict=False)
     rows = [r for r in rows if r.get("arousal") in ev.CLASSES]
     if not rows:

@@ -263,9 +263,7 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
 
     arousal_model = getattr(recognizer, "model", None)
     if keep_offset is not None and arousal_model is not None:
-        if not 0.0 <= keep_offset < 1.0:
-            raise InputError("--keep-offset", f"must be in [0, 1), not {keep_offset:g}")
-        arousal_model.keep_offset = float(keep_offset)
+        arousal_model.set_keep_offset(keep_offset, "--keep-offset")
     session = arousal_model.session() if arousal_model is not None else None
 
     def stream():  # with a session, the children's streams pool their statistics

@@ -149,7 +149,7 @@ class ArousalModel:
         self.prior_frames = float(norm.get("prior_frames", 3000.0))
         self.mean_weight = float(norm.get("mean_weight", 1.0))
         self.keep_offset = float(norm.get("keep_offset", 0.0))
-        if not 0.0 <= self.keep_offset < 1.0:
+        if not 0.0 <= self.keep_offset < 1.0:  # load() names the file
             raise ValueError("normalization.keep_offset must be in [0, 1)")
         self.adapt_default = norm.get("adapt", "speaker")
         self.file_switch_frames = float(norm.get("file_switch_frames", 0.0))
@@ -199,6 +199,13 @@ class ArousalModel:
     @property
     def feature_names(self) -> list[str]:
         return list(self.config["feature_names"])
+
+    def set_keep_offset(self, value: float, where: str = "keep_offset") -> None:
+        """Override ``normalization.keep_offset`` (a command's option); a value outside
+        [0, 1) is an InputError naming ``where``."""
+        if not 0.0 <= value < 1.0:
+            raise InputError(where, f"must be at least 0 and below 1, not {value:g}")
+        self.keep_offset = float(value)
 
     def session(self) -> Session | None:
         """Pooled statistics for the streams recorded together (the children of one

@@ -18,6 +18,7 @@ from ser.hookup import (
     parse_mics,
     run_session,
 )
+from ser.runtime import ArousalModel
 
 SR = 16000
 
@@ -201,6 +202,8 @@ class SessionModel:
     def __init__(self, keep_offset=0.0):
         self.keep_offset = keep_offset
         self.normalizers = []
+
+    set_keep_offset = ArousalModel.set_keep_offset  # the real check
 
     def session(self):
         return object() if self.keep_offset > 0 else None

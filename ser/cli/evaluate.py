@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 
-from ser.errors import EXIT_INPUT_ERROR, InputError, cli_guard
+from ser.errors import EXIT_INPUT_ERROR, cli_guard
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,15 +36,13 @@ def _parser() -> argparse.ArgumentParser:
 @cli_guard("ser-eval")
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
-        raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     from ser.evaluate import evaluate_manifest, format_report
     from ser.features import FeatureCache
     from ser.runtime import ArousalModel
 
     model = ArousalModel.load(args.model)
     if args.keep_offset is not None:
-        model.keep_offset = args.keep_offset
+        model.set_keep_offset(args.keep_offset, "--keep-offset")
     adapt = args.adapt or model.adapt_default
     result = evaluate_manifest(args.manifest, model, adapt=adapt, data_root=args.data_root,
                                cache=FeatureCache(args.cache), progress=sys.stderr.isatty())

@@ -81,8 +81,6 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error("give at least one --mic CHILD=FILE (or --observations), or --demo")
     if args.threshold <= 0 or args.time_limit <= 0 or args.max_time <= 0:
         parser.error("--threshold, --time-limit and --max-time must be positive")
-    if args.keep_offset is not None and not 0.0 <= args.keep_offset < 1.0:
-        raise InputError("--keep-offset", f"must be at least 0 and below 1, not {args.keep_offset:g}")
     if not 0.01 <= args.chunk <= 5.0:
         parser.error("--chunk must lie between 0.01 and 5 seconds")
     return args
