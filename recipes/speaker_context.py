@@ -49,7 +49,6 @@ from ser import evaluate as ev  # noqa: E402
 from ser import manifest as mf  # noqa: E402
 from ser.errors import InputError, cli_guard  # noqa: E402
 from ser.features import FeatureCache  # noqa: E402
-from ser.normalize import fit_groups  # noqa: E402
 from ser.runtime import ArousalModel  # noqa: E402
 
 CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
@@ -89,15 +88,13 @@ def context_p_high(model: ArousalModel, feats: list[np.ndarray], speakers: list[
     elif context == "speaker":
         stats = model.group_stats(feats, speakers, sessions=["all"] * len(feats))
     elif context == "corpus":
-        table = fit_groups(feats, ["all"] * len(feats), prior=model.stats,
-                           prior_frames=model.prior_frames, mean_weight=model.mean_weight)
-        stats = [table["all"]] * len(feats)
+        stats = model.group_stats(feats, ["all"] * len(feats))
         heard = np.zeros(len(feats))  # as in ser-eval: a corpus tells nothing of the speaker
     elif context == "file":
         stats = []
         for x in feats:
             s = model.normalizer()
-            s.running.update(x)
+            s.update(x)
             stats.append(s.stats())
     elif context == "stream":
         stats = [None] * len(feats)
