@@ -8,6 +8,7 @@ Usage (from the repository root; features come from the shared cache)::
     python recipes/protocols.py aggregate --model lstm --folds 5
     python recipes/protocols.py all          # everything below, results in runs/protocols/
     python recipes/protocols.py ensemble --inputs runs/x-seed0.json runs/x-seed1.json
+    python recipes/protocols.py ensemble --inputs runs/y-s*.json --against runs/x-s*.json
 
 Protocols:
 
@@ -25,7 +26,11 @@ Protocols:
   ``prior_frames``; the batch (whole-speaker) LOCO score comes with it.
 - ``ensemble``: no training; averages the per-item P(high) that every result
   file keeps (``predictions``) over several runs of one protocol (seeds,
-  variants) and reports the ensemble beside its members.
+  variants) and reports the ensemble beside its members, with a 95 % interval
+  from bootstrap draws of whole test speakers. ``--against`` names the result
+  files of a baseline ensemble: the difference and its paired interval (the
+  same speakers drawn for both) then say whether a variant's gain is more than
+  the spread of which speakers a corpus happens to have.
 - ``aggregate``: train-on-all, test-on-other-speakers: folds hold out a
   group of speakers of every corpus at once and train on all the rest of all
   three corpora (the paper's aggregated-corpora setting), reported per corpus.
@@ -203,7 +208,7 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
     """folds: list of (train_idx, test_idx); returns aggregated report over all test items
     (with ``stream_priors``, LSTM only: ``rep["stream"][prior_frames]`` reports too)."""
     cache: dict = {}
-    y_all, p_all, g_all, uid_all = [], [], [], []
+    y_all, p_all, g_all, uid_all, spk_all = [], [], [], [], []
     ps_all: dict = {pf: [] for pf in stream_priors}
     started = time.perf_counter()
     for n, (tr, te) in enumerate(folds, 1):
@@ -225,10 +230,11 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
         p_all += list(p)
         g_all += [items[i].corpus for i in te]
         uid_all += [items[i].uid for i in te]
+        spk_all += [items[i].speaker for i in te]
     rep = ev.report(y_all, p_all, g_all)
     # per-item P(high), so that runs (seeds, variants) can be ensembled afterwards
     rep["predictions"] = {"uid": uid_all, "corpus": g_all, "y": [int(v) for v in y_all],
-                          "p": [round(float(v), 6) for v in p_all]}
+                          "p": [round(float(v), 6) for v in p_all], "speaker": spk_all}
     if stream_priors:
         rep["stream"] = {f"{pf:g}": ev.report(y_all, ps_all[pf], g_all) for pf in stream_priors}
         for pf in stream_priors:
@@ -370,26 +376,79 @@ def _prediction_sets(record: dict) -> dict[str, dict]:
     return out
 
 
-def ensemble(paths: list[Path]) -> str:
-    """Mean P(high) over result files of the same protocol (seeds, variants), per item."""
-    sets = [_prediction_sets(json.loads(Path(f).read_text())) for f in paths]
+def _item_speakers(records: list[dict]) -> dict[str, str]:
+    """uid -> speaker: from the result files, or (files written before they kept
+    speakers) from the committed manifests, a uid being a manifest id + ``#segment``."""
+    speakers: dict[str, str] = {}
+    for record in records:
+        res = record["result"]
+        parts = [res[c] for c in CORPORA if c in res] \
+            if record["protocol"] in ("loco", "stream") else [res]
+        for part in parts:
+            pred = part["predictions"]
+            speakers.update(zip(pred["uid"], pred.get("speaker") or []))
+    return speakers
+
+
+def _manifest_speakers(uids, manifests: Path = REPO / "data_manifests") -> dict[str, str]:
+    from ser import manifest as mf
+
+    wanted = {u.split("#")[0] for u in uids}
+    ids: dict[str, str] = {}
+    for path in sorted(manifests.glob("*.jsonl")):
+        for row in mf.read(path):
+            if row["id"] in wanted:
+                ids[row["id"]] = row["speaker"]
+    missing = sorted(wanted - set(ids))
+    if missing:
+        raise SystemExit(f"protocols: no speaker for {missing[0]} (and {len(missing) - 1} more) "
+                         f"in the result files or {manifests}")
+    return {u: ids[u.split("#")[0]] for u in uids}
+
+
+def _ensemble_p(sets, kind, corpus, uids) -> np.ndarray:
+    return np.mean([[s[kind][corpus][u][1] for u in uids] for s in sets], axis=0)
+
+
+def _interval(lo: float, hi: float, signed: bool = False) -> str:
+    f = "{:+.1f}" if signed else "{:.1f}"
+    return f"[{f.format(100 * lo)}, {f.format(100 * hi)}]"
+
+
+def ensemble(paths: list[Path], against: list[Path] = ()) -> str:
+    """Mean P(high) over result files of the same protocol (seeds, variants), per item,
+    with a speaker-bootstrap interval; ``against``: a baseline ensemble, compared paired."""
+    records = [json.loads(Path(f).read_text()) for f in paths]
+    base_records = [json.loads(Path(f).read_text()) for f in against]
+    sets = [_prediction_sets(r) for r in records]
+    base = [_prediction_sets(r) for r in base_records]
+    speakers = _item_speakers(records + base_records)
     lines = []
     for kind in sets[0]:
         per = {}
         for corpus in sorted(sets[0][kind]):
             uids = sorted(sets[0][kind][corpus])
-            for s in sets[1:]:
+            for s in sets[1:] + base:
                 if sorted(s.get(kind, {}).get(corpus, {})) != uids:
                     raise SystemExit(f"protocols: {kind or 'batch'} {corpus}: the files do not "
                                      "score the same items")
+            if any(u not in speakers for u in uids):
+                speakers.update(_manifest_speakers([u for u in uids if u not in speakers]))
             y = [sets[0][kind][corpus][u][0] for u in uids]
-            p = np.mean([[s[kind][corpus][u][1] for u in uids] for s in sets], axis=0)
+            p = _ensemble_p(sets, kind, corpus, uids)
             single = [ev.report(y, [s[kind][corpus][u][1] for u in uids])["ua"] for s in sets]
             rep = ev.report(y, p)
-            per[corpus] = (rep["ua"], single, rep["ece"])
+            spk = [speakers[u] for u in uids]
+            text = f"{corpus}={100 * rep['ua']:.1f} {_interval(*ev.speaker_bootstrap(y, p, spk))}"
+            if base:
+                q = _ensemble_p(base, kind, corpus, uids)
+                base_ua = ev.report(y, q)["ua"]
+                text += (f" vs {100 * base_ua:.1f}: {100 * (rep['ua'] - base_ua):+.1f} "
+                         f"{_interval(*ev.speaker_bootstrap(y, p, spk, p_other=q), signed=True)}")
+            per[corpus] = (rep["ua"], single, rep["ece"], text)
         mean = np.mean([v[0] for v in per.values()])
         singles = np.mean([v[1] for v in per.values()], axis=0)
-        text = " ".join(f"{c}={100 * v[0]:.1f}" for c, v in per.items())
+        text = " ".join(v[3] for v in per.values())
         lines.append(f"{(kind or 'batch') + f' ensemble of {len(sets)}':<28} mean UA {100 * mean:5.1f}"
                      f"  {text}  ECE {np.mean([v[2] for v in per.values()]):.3f}"
                      f"  (members {' '.join(f'{100 * v:.1f}' for v in singles)})")
@@ -422,11 +481,13 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=str(REPO / "runs" / "protocols"))
     p.add_argument("--inputs", nargs="+", default=[], metavar="RESULT.json",
                    help="for ensemble: result files of one protocol whose P(high) are averaged")
+    p.add_argument("--against", nargs="+", default=[], metavar="RESULT.json",
+                   help="for ensemble: a baseline's result files; prints the paired difference")
     args = p.parse_args(argv)
     if args.protocol == "ensemble":
         if not args.inputs:
             raise SystemExit("protocols: ensemble wants --inputs RESULT.json ...")
-        print(ensemble([Path(f) for f in args.inputs]))
+        print(ensemble([Path(f) for f in args.inputs], [Path(f) for f in args.against]))
         return 0
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)

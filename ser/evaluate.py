@@ -96,6 +96,44 @@ def report(y_true, p_high, groups: Sequence[str] | None = None) -> dict:
     return out
 
 
+def _ua(y: np.ndarray, pred: np.ndarray) -> float:
+    recalls = [np.mean(pred[y == c] == c) for c in (0, 1) if np.any(y == c)]
+    return float(np.mean(recalls)) if recalls else float("nan")
+
+
+def speaker_bootstrap(y_true, p_high, speakers: Sequence[str], p_other=None,
+                      n_boot: int = 2000, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
+    """Percentile interval of UA (or, with ``p_other``, of UA minus ``p_other``'s UA on
+    the same items) over bootstrap draws of whole speakers.
+
+    Why speakers and not files: in speaker-independent protocols a test speaker's
+    files err together (one acted neutral heard high throughout), so resampling
+    files would make a 6-speaker corpus look as certain as a 6000-file one.
+    Drawing the same speakers for both predictions makes the difference paired.
+    """
+    y = np.asarray(y_true, int)
+    preds = [(np.asarray(p_high, float) >= 0.5).astype(int)]
+    if p_other is not None:
+        preds.append((np.asarray(p_other, float) >= 0.5).astype(int))
+    spk = np.asarray(speakers)
+    if not (len(y) == len(preds[0]) == len(spk)) or any(len(p) != len(y) for p in preds):
+        raise ValueError("speaker_bootstrap: labels, predictions and speakers differ in length")
+    names, codes = np.unique(spk, return_inverse=True)
+    members = [np.flatnonzero(codes == k) for k in range(len(names))]
+    rng = np.random.default_rng(seed)
+    draws = np.empty(n_boot)
+    for b in range(n_boot):
+        idx = np.concatenate([members[k] for k in rng.integers(0, len(names), len(names))])
+        values = [_ua(y[idx], p[idx]) for p in preds]
+        draws[b] = values[0] - values[1] if p_other is not None else values[0]
+    draws = draws[~np.isnan(draws)]
+    if len(draws) == 0:
+        return float("nan"), float("nan")
+    tail = 100 * (1 - level) / 2
+    lo, hi = np.percentile(draws, [tail, 100 - tail])
+    return float(lo), float(hi)
+
+
 def format_report(result: dict) -> str:
     """Readable text: headline metrics, confusion matrix, per-corpus lines."""
     lines = [

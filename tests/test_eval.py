@@ -45,6 +45,23 @@ def _tone(f0, amp, seconds=0.8):
     return (amp * np.sin(2 * np.pi * f0 * t)).astype(np.float32)
 
 
+def test_speaker_bootstrap_draws_whole_speakers():
+    # speaker "a" is all right, "b" has its two low files heard high
+    y = [0, 0, 1, 1, 0, 0, 1, 1]
+    p = [0.1, 0.2, 0.9, 0.8, 0.7, 0.6, 0.9, 0.8]
+    spk = ["a"] * 4 + ["b"] * 4
+    lo, hi = ev.speaker_bootstrap(y, p, spk, n_boot=500)
+    # draws are {a, a} (UA 1.0), {b, b} (0.5) or {a, b} (0.75): the interval spans them
+    assert lo == pytest.approx(0.5) and hi == pytest.approx(1.0)
+    assert ev.speaker_bootstrap(y, p, spk, n_boot=500) == (lo, hi)  # seeded
+    assert ev.speaker_bootstrap(y, p, spk, p_other=p, n_boot=200) == (0.0, 0.0)
+    better = [0.1, 0.2, 0.9, 0.8, 0.3, 0.6, 0.9, 0.8]  # one of b's errors fixed
+    lo, hi = ev.speaker_bootstrap(y, better, spk, p_other=p, n_boot=500)
+    assert lo == pytest.approx(0.0) and hi > 0.0
+    with pytest.raises(ValueError, match="differ in length"):
+        ev.speaker_bootstrap(y, p[:-1], spk)
+
+
 def test_cli_json_csv_and_unreadable(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
     sf.write(tmp_path / "a.wav", _tone(300, 0.5), 16000)

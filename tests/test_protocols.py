@@ -14,8 +14,10 @@ protocols = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(protocols)
 
 
-def _record(path: Path, p: list[float], uids=("a", "b", "c", "d")) -> Path:
+def _record(path: Path, p: list[float], uids=("a", "b", "c", "d"), speakers=("s1", "s1", "s2", "s2")) -> Path:
     pred = {"uid": list(uids), "corpus": ["emodb"] * 4, "y": [0, 0, 1, 1], "p": p}
+    if speakers:
+        pred["speaker"] = list(speakers)
     path.write_text(json.dumps({"protocol": "loso", "result": {"predictions": pred}}))
     return path
 
@@ -27,6 +29,30 @@ def test_ensemble_averages_members_per_item(tmp_path):
     line = protocols.ensemble([a, b])
     assert line.startswith("batch ensemble of 2") and "mean UA 100.0" in line
     assert "members 75.0 75.0" in line
+
+
+def test_ensemble_against_a_baseline_reports_the_paired_difference(tmp_path):
+    a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45])   # UA 75
+    b = _record(tmp_path / "b.json", [0.2, 0.1, 0.9, 0.9])    # UA 100
+    line = protocols.ensemble([b], against=[a])
+    assert "emodb=100.0 [100.0, 100.0] vs 75.0: +25.0" in line
+    assert protocols.main(["ensemble", "--inputs", str(b), "--against", str(a)]) == 0
+
+
+def test_ensemble_finds_speakers_of_older_files_in_the_manifests(tmp_path):
+    """Result files written before they kept speakers: the committed manifests say."""
+    uids = ("emodb_03a01Fa#0", "emodb_03a01Nc#0", "emodb_08a01Ab#0", "emodb_08a01Lc#0")
+    import ser.manifest as mf
+    rows = {r["id"]: r for r in mf.read(REPO / "data_manifests" / "emodb.jsonl")}
+    uids = tuple(u for u in uids if u.split("#")[0] in rows)
+    assert len(uids) == 4, "the EmoDB manifest lost ids this test relies on"
+    a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45], uids=uids, speakers=None)
+    line = protocols.ensemble([a])
+    # speaker 03's two low files are right, one of 08's two high files is wrong
+    assert line.startswith("batch ensemble of 1") and "emodb=75.0 [" in line
+    b = _record(tmp_path / "b.json", [0.2, 0.1, 0.9, 0.45], uids=("x",) + uids[1:], speakers=None)
+    with pytest.raises(SystemExit, match="no speaker for x"):
+        protocols.ensemble([b])
 
 
 def test_ensemble_refuses_files_of_other_items(tmp_path):
