@@ -30,7 +30,8 @@ Protocols:
   from bootstrap draws of whole test speakers. ``--against`` names the result
   files of a baseline ensemble: the difference and its paired interval (the
   same speakers drawn for both) then say whether a variant's gain is more than
-  the spread of which speakers a corpus happens to have.
+  the spread of which speakers a corpus happens to have. Neither interval
+  covers training randomness: compare two seed sets of one recipe for that.
 - ``aggregate``: train-on-all, test-on-other-speakers: folds hold out a
   group of speakers of every corpus at once and train on all the rest of all
   three corpora (the paper's aggregated-corpora setting), reported per corpus.

@@ -110,6 +110,9 @@ def speaker_bootstrap(y_true, p_high, speakers: Sequence[str], p_other=None,
     files err together (one acted neutral heard high throughout), so resampling
     files would make a 6-speaker corpus look as certain as a 6000-file one.
     Drawing the same speakers for both predictions makes the difference paired.
+    The interval covers which speakers a corpus happens to have, not training
+    randomness: two trainings of one recipe with other seeds differ on top of it
+    (measure that by comparing such runs with each other).
     """
     y = np.asarray(y_true, int)
     preds = [(np.asarray(p_high, float) >= 0.5).astype(int)]
