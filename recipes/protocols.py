@@ -416,11 +416,24 @@ def _interval(lo: float, hi: float, signed: bool = False) -> str:
     return f"[{f.format(100 * lo)}, {f.format(100 * hi)}]"
 
 
+def _read_result(path: Path) -> dict:
+    try:
+        record = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SystemExit(f"protocols: {path}: no such result file") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise SystemExit(f"protocols: {path}: not a result file ({err})") from None
+    if not isinstance(record, dict) or not isinstance(record.get("result"), dict) \
+            or "protocol" not in record:
+        raise SystemExit(f"protocols: {path}: not a result file (no protocol and result)")
+    return record
+
+
 def ensemble(paths: list[Path], against: list[Path] = ()) -> str:
     """Mean P(high) over result files of the same protocol (seeds, variants), per item,
     with a speaker-bootstrap interval; ``against``: a baseline ensemble, compared paired."""
-    records = [json.loads(Path(f).read_text()) for f in paths]
-    base_records = [json.loads(Path(f).read_text()) for f in against]
+    records = [_read_result(f) for f in paths]
+    base_records = [_read_result(f) for f in against]
     sets = [_prediction_sets(r) for r in records]
     base = [_prediction_sets(r) for r in base_records]
     speakers = _item_speakers(records + base_records)

@@ -55,6 +55,19 @@ def test_ensemble_finds_speakers_of_older_files_in_the_manifests(tmp_path):
         protocols.ensemble([b])
 
 
+def test_ensemble_names_a_missing_or_broken_result_file(tmp_path):
+    a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45])
+    with pytest.raises(SystemExit, match="nope.json: no such result file"):
+        protocols.ensemble([a], against=[tmp_path / "nope.json"])
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(SystemExit, match="bad.json: not a result file"):
+        protocols.ensemble([bad])
+    bad.write_text("[1, 2]")
+    with pytest.raises(SystemExit, match="bad.json: not a result file"):
+        protocols.ensemble([bad])
+
+
 def test_ensemble_refuses_files_of_other_items(tmp_path):
     a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45])
     b = _record(tmp_path / "b.json", [0.2, 0.1, 0.9, 0.45], uids=("a", "b", "c", "z"))
