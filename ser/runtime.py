@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ser import features
 from ser.errors import InputError
 from ser.normalize import (
     Session,
@@ -116,6 +117,11 @@ class ArousalModel:
     def __init__(self, config: dict, weights: dict[str, np.ndarray], source: str = "<memory>"):
         self.config = config
         self.source = source
+        trained_on = config.get("feature_version")
+        if trained_on is not None and int(trained_on) != features.VERSION:
+            # the same number of inputs would not fail later: it would mean other descriptors
+            raise ValueError(f"trained on feature version {trained_on}, this ser extracts "
+                             f"version {features.VERSION}: retrain it, or use the ser it came from")
         self.members = int(config.get("members", 0))
         stacked = self.members > 0  # format /2; /1 holds one network without the member axis
         self.members = max(self.members, 1)

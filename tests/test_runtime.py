@@ -163,6 +163,20 @@ def test_member_count_that_disagrees_with_the_arrays_is_refused(tmp_path):
         ArousalModel.load(bad)
 
 
+def test_a_model_of_other_features_is_refused(tmp_path):
+    """Same input count or not, descriptors of another feature version mean other things."""
+    stats = Stats(np.zeros(D), np.ones(D), 1.0)
+    path = export(MultiTaskLSTM(D), tmp_path / "m.npz", stats, 4, 6.0)
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    config = json.loads(str(arrays.pop("config")))
+    assert config["feature_version"] == F.VERSION
+    config["feature_version"] = F.VERSION + 1
+    np.savez(tmp_path / "other.npz", config=np.array(json.dumps(config)), **arrays)
+    with pytest.raises(InputError, match=f"other.npz.*feature version {F.VERSION + 1}"):
+        ArousalModel.load(tmp_path / "other.npz")
+
+
 def test_trim_silence_keeps_the_margin_around_speech():
     from ser.runtime import trim_silence
 
