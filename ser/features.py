@@ -20,7 +20,12 @@ Descriptors (names in :data:`FEATURE_NAMES`), each followed by its delta:
   (of power; both kHz), ``flux``, ``flatness``,
   eGeMAPS ``slope_0_500`` / ``slope_500_1500`` (dB/kHz), ``alpha_ratio``
   (dB, 50-1000 Hz against 1-5 kHz), ``hammarberg`` (dB, peak 0-2 kHz against
-  2-5 kHz) and the zero-crossing rate ``zcr``.
+  2-5 kHz) and the zero-crossing rate ``zcr``;
+- voice quality as in eGeMAPS: ``h1_h2`` (dB, first against second F0
+  harmonic), read off the pitch tracker's 8 kHz spectrum and 0 in unvoiced
+  frames. Breathy, lax voice has a strong first harmonic; tense, loud voice a
+  weak one. (eGeMAPS's H1-A3 was tried beside it and cost RAVDESS; see the
+  model card.)
 
 This module also holds the on-disk feature cache that training, protocols and
 evaluation share (:class:`FeatureCache`); it loads audio lazily so importing
@@ -50,7 +55,7 @@ F0_MAX = 500.0
 VOICING_THRESHOLD = 0.45
 N_MELS = 26
 N_MFCC = 12
-VERSION = 1  # bump when the descriptors change: it keys the feature cache
+VERSION = 4  # bump when the descriptors change: it keys the feature cache
 
 BASE_NAMES = (
     ["log_energy", "loudness", "f0_semitone", "voicing", "hnr_db"]
@@ -65,6 +70,7 @@ BASE_NAMES = (
         "alpha_ratio",
         "hammarberg",
         "zcr",
+        "h1_h2",
     ]
 )
 FEATURE_NAMES = tuple(BASE_NAMES + [f"d_{n}" for n in BASE_NAMES])
@@ -166,8 +172,9 @@ def _slope(db: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return (db[:, mask] - db[:, mask].mean(axis=1, keepdims=True)) @ fc / np.sum(fc * fc)
 
 
-def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
-    """F0 (Hz, 0 where unvoiced) and voicing strength in [0, 1] per frame."""
+def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """F0 (Hz, 0 where unvoiced), voicing strength in [0, 1] and the dB magnitude
+    spectrum of the 8 kHz pitch frames (for the harmonic descriptors) per frame."""
     y8 = _decimate2(y)
     frames = _frames(y8, PITCH_FRAME_LENGTH, PITCH_HOP, n_frames)
     frames = frames - frames.mean(axis=1, keepdims=True)
@@ -196,7 +203,31 @@ def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
     voiced = (voicing >= VOICING_THRESHOLD) & has_peak & ~silent
     voicing = np.where(silent, 0.0, voicing)
     f0 = np.where(voiced, PITCH_SR / lag, 0.0)
-    return f0.astype(np.float32), voicing.astype(np.float32)
+    db = 20.0 * np.log10(np.abs(spec) + 1e-8)
+    return f0.astype(np.float32), voicing.astype(np.float32), db.astype(np.float32)
+
+
+_PITCH_BIN_HZ = PITCH_SR / PITCH_N_FFT
+_PITCH_FREQS = np.arange(PITCH_N_FFT // 2 + 1) * _PITCH_BIN_HZ
+
+
+def _harmonic_level(db: np.ndarray, f0: np.ndarray, k: int) -> np.ndarray:
+    """dB of the k-th harmonic: the strongest bin within one bin of k * F0."""
+    centre = np.round(k * f0 / _PITCH_BIN_HZ).astype(int)
+    rows = np.arange(len(db))
+    best = np.full(len(db), -np.inf, dtype=np.float32)
+    for d in (-1, 0, 1):
+        best = np.maximum(best, db[rows, np.clip(centre + d, 0, db.shape[1] - 1)])
+    return best
+
+
+def _h1_h2(db: np.ndarray, f0: np.ndarray) -> np.ndarray:
+    """H1-H2 in dB where ``f0`` > 0, else 0."""
+    voiced = f0 > 0
+    if not voiced.any():
+        return np.zeros(len(f0), dtype=np.float32)
+    h1_h2 = _harmonic_level(db, f0, 1) - _harmonic_level(db, f0, 2)
+    return np.where(voiced, h1_h2, 0.0).astype(np.float32)
 
 
 def _interpolate_unvoiced(semitones: np.ndarray, voiced: np.ndarray) -> np.ndarray:
@@ -247,8 +278,9 @@ def extract(y: np.ndarray, sr: int = SR) -> np.ndarray:
     loudness = np.power(mel, 0.3).sum(axis=1)
     mfcc = np.log(mel) @ _DCT
 
-    f0, voicing = _pitch(y, n)
+    f0, voicing, pitch_db = _pitch(y, n)
     voiced = f0 > 0
+    h1_h2 = _h1_h2(pitch_db, f0)
     semitones = np.where(voiced, 12.0 * np.log2(np.maximum(f0, 1.0) / 27.5), 0.0)
     f0_st = _interpolate_unvoiced(semitones.astype(np.float32), voiced)
     v = np.clip(voicing, 1e-3, 1.0 - 1e-3)
@@ -274,7 +306,7 @@ def extract(y: np.ndarray, sr: int = SR) -> np.ndarray:
 
     base = np.column_stack(
         [log_energy, loudness, f0_st, voicing, hnr, mfcc, centroid, rolloff, flux, flatness,
-         slope_lo, slope_hi, alpha, hammarberg, zcr]
+         slope_lo, slope_hi, alpha, hammarberg, zcr, h1_h2]
     ).astype(np.float32)
     return np.concatenate([base, deltas(base)], axis=1).astype(np.float32)
 

@@ -24,9 +24,33 @@ def test_shape_names_and_determinism():
     x = F.extract(y)
     assert x.dtype == np.float32
     assert x.shape == (F.n_frames_for(len(y)), F.N_FEATURES)
-    assert len(F.FEATURE_NAMES) == F.N_FEATURES == 52
+    assert len(F.FEATURE_NAMES) == F.N_FEATURES == 54
     assert np.array_equal(x, F.extract(y.copy()))
     assert np.all(np.isfinite(x))
+
+
+def harmonic_tone(f0: float, tilt: float, n_harmonics: int, seconds: float = 1.0) -> np.ndarray:
+    """Harmonic k at amplitude k**-tilt: tilt 1 is a -6 dB/octave source, 2 a breathier one."""
+    t = np.arange(int(seconds * SR)) / SR
+    y = sum(np.sin(2 * np.pi * k * f0 * t) * k**-tilt for k in range(1, n_harmonics + 1))
+    return (0.3 * y / np.max(np.abs(y))).astype(np.float32)
+
+
+@pytest.mark.parametrize("f0", [120.0, 200.0])
+def test_voice_quality_of_known_spectra(f0):
+    h1_h2 = F.FEATURE_NAMES.index("h1_h2")
+    x = F.extract(harmonic_tone(f0, tilt=1.0, n_harmonics=int(3400 // f0)))[10:-10]
+    assert abs(np.median(x[:, h1_h2]) - 6.02) < 1.0  # H2 is half of H1
+    breathy = F.extract(harmonic_tone(f0, tilt=2.0, n_harmonics=int(3400 // f0)))[10:-10]
+    assert abs(np.median(breathy[:, h1_h2]) - 12.04) < 1.5
+
+
+def test_voice_quality_is_zero_where_unvoiced():
+    rng = np.random.default_rng(1)
+    x = F.extract((0.1 * rng.standard_normal(SR)).astype(np.float32))
+    unvoiced = x[:, F.FEATURE_NAMES.index("voicing")] < F.VOICING_THRESHOLD
+    assert unvoiced.sum() > 50
+    assert np.all(x[unvoiced, F.FEATURE_NAMES.index("h1_h2")] == 0.0)
 
 
 @pytest.mark.parametrize("n", [0, 1, 100, 399, 401])
