@@ -356,13 +356,19 @@ def table(out_dir: Path) -> str:
     return "\n".join(lines)
 
 
+def _parts(record: dict) -> list[dict]:
+    """The reports of a result file that hold predictions: one per held-out corpus
+    (loco, stream) or the one report (loso, aggregate)."""
+    res = record["result"]
+    if record["protocol"] in ("loco", "stream"):
+        return [res[c] for c in CORPORA if c in res]
+    return [res]
+
+
 def _prediction_sets(record: dict) -> dict[str, dict]:
     """Per-item predictions of a result file: {"" or "stream P": {corpus: {uid: (y, p)}}}."""
-    res = record["result"]
-    parts = [res[c] for c in CORPORA if c in res] if record["protocol"] in ("loco", "stream") \
-        else [res]
     out: dict[str, dict] = {}
-    for part in parts:
+    for part in _parts(record):
         pred = part.get("predictions")
         if pred is None:
             raise SystemExit("protocols: a result file without per-item predictions "
@@ -382,10 +388,7 @@ def _item_speakers(records: list[dict]) -> dict[str, str]:
     speakers) from the committed manifests, a uid being a manifest id + ``#segment``."""
     speakers: dict[str, str] = {}
     for record in records:
-        res = record["result"]
-        parts = [res[c] for c in CORPORA if c in res] \
-            if record["protocol"] in ("loco", "stream") else [res]
-        for part in parts:
+        for part in _parts(record):
             pred = part["predictions"]
             speakers.update(zip(pred["uid"], pred.get("speaker") or []))
     return speakers

@@ -96,11 +96,6 @@ def report(y_true, p_high, groups: Sequence[str] | None = None) -> dict:
     return out
 
 
-def _ua(y: np.ndarray, pred: np.ndarray) -> float:
-    recalls = [np.mean(pred[y == c] == c) for c in (0, 1) if np.any(y == c)]
-    return float(np.mean(recalls)) if recalls else float("nan")
-
-
 def speaker_bootstrap(y_true, p_high, speakers: Sequence[str], p_other=None,
                       n_boot: int = 2000, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
     """Percentile interval of UA (or, with ``p_other``, of UA minus ``p_other``'s UA on
@@ -127,7 +122,7 @@ def speaker_bootstrap(y_true, p_high, speakers: Sequence[str], p_other=None,
     draws = np.empty(n_boot)
     for b in range(n_boot):
         idx = np.concatenate([members[k] for k in rng.integers(0, len(names), len(names))])
-        values = [_ua(y[idx], p[idx]) for p in preds]
+        values = [scores(y[idx], p[idx])["ua"] for p in preds]
         draws[b] = values[0] - values[1] if p_other is not None else values[0]
     draws = draws[~np.isnan(draws)]
     if len(draws) == 0:
