@@ -173,7 +173,7 @@ def _slope(db: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """F0 (Hz, 0 where unvoiced), voicing strength in [0, 1] and the dB magnitude
+    """F0 (Hz, 0 where unvoiced), voicing strength in [0, 1] and the magnitude
     spectrum of the 8 kHz pitch frames (for the harmonic descriptors) per frame."""
     y8 = _decimate2(y)
     frames = _frames(y8, PITCH_FRAME_LENGTH, PITCH_HOP, n_frames)
@@ -203,30 +203,30 @@ def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.nda
     voiced = (voicing >= VOICING_THRESHOLD) & has_peak & ~silent
     voicing = np.where(silent, 0.0, voicing)
     f0 = np.where(voiced, PITCH_SR / lag, 0.0)
-    db = 20.0 * np.log10(np.abs(spec) + 1e-8)
-    return f0.astype(np.float32), voicing.astype(np.float32), db.astype(np.float32)
+    return f0.astype(np.float32), voicing.astype(np.float32), np.abs(spec)
 
 
 _PITCH_BIN_HZ = PITCH_SR / PITCH_N_FFT
-_PITCH_FREQS = np.arange(PITCH_N_FFT // 2 + 1) * _PITCH_BIN_HZ
 
 
-def _harmonic_level(db: np.ndarray, f0: np.ndarray, k: int) -> np.ndarray:
-    """dB of the k-th harmonic: the strongest bin within one bin of k * F0."""
+def _harmonic_level(mag: np.ndarray, f0: np.ndarray, k: int) -> np.ndarray:
+    """dB of the k-th harmonic: the strongest bin within one bin of k * F0 (only the
+    picked bins go through the logarithm, not the whole spectrum)."""
     centre = np.round(k * f0 / _PITCH_BIN_HZ).astype(int)
-    rows = np.arange(len(db))
-    best = np.full(len(db), -np.inf, dtype=np.float32)
+    rows = np.arange(len(mag))
+    best = np.full(len(mag), -np.inf, dtype=np.float32)
     for d in (-1, 0, 1):
-        best = np.maximum(best, db[rows, np.clip(centre + d, 0, db.shape[1] - 1)])
+        picked = mag[rows, np.clip(centre + d, 0, mag.shape[1] - 1)]
+        best = np.maximum(best, (20.0 * np.log10(picked + 1e-8)).astype(np.float32))
     return best
 
 
-def _h1_h2(db: np.ndarray, f0: np.ndarray) -> np.ndarray:
+def _h1_h2(mag: np.ndarray, f0: np.ndarray) -> np.ndarray:
     """H1-H2 in dB where ``f0`` > 0, else 0."""
     voiced = f0 > 0
     if not voiced.any():
         return np.zeros(len(f0), dtype=np.float32)
-    h1_h2 = _harmonic_level(db, f0, 1) - _harmonic_level(db, f0, 2)
+    h1_h2 = _harmonic_level(mag, f0, 1) - _harmonic_level(mag, f0, 2)
     return np.where(voiced, h1_h2, 0.0).astype(np.float32)
 
 
@@ -278,9 +278,9 @@ def extract(y: np.ndarray, sr: int = SR) -> np.ndarray:
     loudness = np.power(mel, 0.3).sum(axis=1)
     mfcc = np.log(mel) @ _DCT
 
-    f0, voicing, pitch_db = _pitch(y, n)
+    f0, voicing, pitch_mag = _pitch(y, n)
     voiced = f0 > 0
-    h1_h2 = _h1_h2(pitch_db, f0)
+    h1_h2 = _h1_h2(pitch_mag, f0)
     semitones = np.where(voiced, 12.0 * np.log2(np.maximum(f0, 1.0) / 27.5), 0.0)
     f0_st = _interpolate_unvoiced(semitones.astype(np.float32), voiced)
     v = np.clip(voicing, 1e-3, 1.0 - 1e-3)
