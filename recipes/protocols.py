@@ -9,6 +9,7 @@ Usage (from the repository root; features come from the shared cache)::
     python recipes/protocols.py all          # everything below, results in runs/protocols/
     python recipes/protocols.py ensemble --inputs runs/x-seed0.json runs/x-seed1.json
     python recipes/protocols.py ensemble --inputs runs/y-s*.json --against runs/x-s*.json
+    python recipes/protocols.py errors --inputs runs/y-s*.json [--against ...] [--by gender]
 
 Protocols:
 
@@ -32,6 +33,10 @@ Protocols:
   same speakers drawn for both) then say whether a variant's gain is more than
   the spread of which speakers a corpus happens to have. Neither interval
   covers training randomness: compare two seed sets of one recipe for that.
+- ``errors``: no training; where the ensemble of ``--inputs`` errs (batch
+  predictions): per corpus, per value of a manifest column (``--by``, default
+  ``emotion``) and class, the files and how many are wrong, beside the
+  ``--against`` ensemble's count.
 - ``aggregate``: train-on-all, test-on-other-speakers: folds hold out a
   group of speakers of every corpus at once and train on all the rest of all
   three corpora (the paper's aggregated-corpora setting), reported per corpus.
@@ -394,20 +399,26 @@ def _item_speakers(records: list[dict]) -> dict[str, str]:
     return speakers
 
 
-def _manifest_speakers(uids, manifests: Path = REPO / "data_manifests") -> dict[str, str]:
+def _manifest_column(uids, column: str, manifests: Path = REPO / "data_manifests") -> dict:
+    """uid -> the committed manifests' ``column`` of its row (a uid being a manifest id +
+    ``#segment``); a uid without a row is an error, an empty cell ``None``."""
     from ser import manifest as mf
 
     wanted = {u.split("#")[0] for u in uids}
-    ids: dict[str, str] = {}
+    ids: dict[str, object] = {}
     for path in sorted(manifests.glob("*.jsonl")):
         for row in mf.read(path):
             if row["id"] in wanted:
-                ids[row["id"]] = row["speaker"]
+                ids[row["id"]] = row.get(column)
     missing = sorted(wanted - set(ids))
     if missing:
-        raise SystemExit(f"protocols: no speaker for {missing[0]} (and {len(missing) - 1} more) "
+        raise SystemExit(f"protocols: no {column} for {missing[0]} (and {len(missing) - 1} more) "
                          f"in the result files or {manifests}")
     return {u: ids[u.split("#")[0]] for u in uids}
+
+
+def _manifest_speakers(uids, manifests: Path = REPO / "data_manifests") -> dict[str, str]:
+    return _manifest_column(uids, "speaker", manifests)
 
 
 def _ensemble_p(sets, kind, corpus, uids) -> np.ndarray:
@@ -472,10 +483,37 @@ def ensemble(paths: list[Path], against: list[Path] = ()) -> str:
     return "\n".join(lines)
 
 
+
+def errors(paths: list[Path], against: list[Path] = (), by: str = "emotion") -> str:
+    """Where an ensemble errs: per corpus and value of a manifest column (the emotion by
+    default), the files and how many the ensemble gets wrong (and ``against``'s)."""
+    sets = [_prediction_sets(_read_result(f)) for f in paths]
+    base = [_prediction_sets(_read_result(f)) for f in against]
+    lines = [f"{'corpus':<10} {by:<12} {'class':<5} {'files':>5} {'wrong':>6}"
+             + (f" {'baseline':>8}" if base else "")]
+    for corpus in sorted(sets[0][""]):
+        uids = sorted(sets[0][""][corpus])
+        for s in sets[1:] + base:
+            if sorted(s[""].get(corpus, {})) != uids:
+                raise SystemExit(f"protocols: {corpus}: the files do not score the same items")
+        value = _manifest_column(uids, by)
+        y = np.array([sets[0][""][corpus][u][0] for u in uids])
+        wrong = (_ensemble_p(sets, "", corpus, uids) >= 0.5) != y
+        wrong_base = (_ensemble_p(base, "", corpus, uids) >= 0.5) != y if base else None
+        cells = sorted({(str(value[u]), int(c)) for u, c in zip(uids, y)})
+        for v, c in cells:
+            sel = np.array([str(value[u]) == v for u in uids]) & (y == c)
+            line = (f"{corpus:<10} {v:<12} {ev.CLASSES[c]:<5} {int(sel.sum()):>5} "
+                    f"{int(wrong[sel].sum()):>6}")
+            if base:
+                line += f" {int(wrong_base[sel].sum()):>8}"
+            lines.append(line)
+    return "\n".join(lines)
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="arousal evaluation protocols")
     p.add_argument("protocol", choices=("loso", "loco", "stream", "aggregate", "all", "table",
-                                          "ensemble"))
+                                          "ensemble", "errors"))
     p.add_argument("--corpus", choices=CORPORA, help="for loso (default: each)")
     p.add_argument("--model", choices=("lstm", "svm"), default="lstm")
     p.add_argument("--single-task", action="store_true", help="arousal head only")
@@ -500,11 +538,18 @@ def main(argv=None) -> int:
                    help="for ensemble: result files of one protocol whose P(high) are averaged")
     p.add_argument("--against", nargs="+", default=[], metavar="RESULT.json",
                    help="for ensemble: a baseline's result files; prints the paired difference")
+    p.add_argument("--by", default="emotion", metavar="COLUMN",
+                   help="for errors: the manifest column that groups the files (default emotion)")
     args = p.parse_args(argv)
     if args.protocol == "ensemble":
         if not args.inputs:
             raise SystemExit("protocols: ensemble wants --inputs RESULT.json ...")
         print(ensemble([Path(f) for f in args.inputs], [Path(f) for f in args.against]))
+        return 0
+    if args.protocol == "errors":
+        if not args.inputs:
+            raise SystemExit("protocols: errors wants --inputs RESULT.json ...")
+        print(errors([Path(f) for f in args.inputs], [Path(f) for f in args.against], args.by))
         return 0
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)

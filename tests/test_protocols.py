@@ -55,6 +55,30 @@ def test_ensemble_finds_speakers_of_older_files_in_the_manifests(tmp_path):
         protocols.ensemble([b])
 
 
+def test_errors_counts_wrong_files_per_emotion_and_class(tmp_path):
+    import ser.manifest as mf
+    rows = {r["id"]: r for r in mf.read(REPO / "data_manifests" / "emodb.jsonl")}
+    uids = ("emodb_03a01Fa#0", "emodb_03a01Nc#0", "emodb_08a01Ab#0", "emodb_08a01Lc#0")
+    assert all(u.split("#")[0] in rows for u in uids), "the EmoDB manifest lost test ids"
+    emotions = [rows[u.split("#")[0]]["emotion"] for u in uids]  # classes: the records' y, 0 0 1 1
+    a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45], uids=uids)   # the 4th is wrong
+    b = _record(tmp_path / "b.json", [0.6, 0.1, 0.9, 0.9], uids=uids)    # the 1st is wrong
+    table = protocols.errors([a], against=[b]).splitlines()
+    assert table[0].split() == ["corpus", "emotion", "class", "files", "wrong", "baseline"]
+    cells = {(r.split()[1], r.split()[2]): tuple(map(int, r.split()[3:])) for r in table[1:]}
+    assert cells[(emotions[3], "high")] == (1, 1, 0)
+    assert cells[(emotions[0], "low")] == (1, 0, 1)
+    assert sum(v[0] for v in cells.values()) == 4
+    by_gender = protocols.errors([a], by="gender")
+    assert by_gender.splitlines()[0].split()[1] == "gender"
+    assert protocols.main(["errors", "--inputs", str(a), "--by", "speaker"]) == 0
+    c = _record(tmp_path / "c.json", [0.2, 0.1, 0.9, 0.45], uids=("x",) + uids[1:])
+    with pytest.raises(SystemExit, match="no emotion for x"):
+        protocols.errors([c])
+    with pytest.raises(SystemExit, match="same items"):
+        protocols.errors([a, c])
+
+
 def test_ensemble_names_a_missing_or_broken_result_file(tmp_path):
     a = _record(tmp_path / "a.json", [0.2, 0.1, 0.9, 0.45])
     with pytest.raises(SystemExit, match="nope.json: no such result file"):
