@@ -421,6 +421,16 @@ def _manifest_speakers(uids, manifests: Path = REPO / "data_manifests") -> dict[
     return _manifest_column(uids, "speaker", manifests)
 
 
+def _same_items(sets, kind, corpus) -> list[str]:
+    """The uids that the first prediction set scores; every other set must score the same."""
+    uids = sorted(sets[0][kind][corpus])
+    for s in sets[1:]:
+        if sorted(s.get(kind, {}).get(corpus, {})) != uids:
+            raise SystemExit(f"protocols: {kind or 'batch'} {corpus}: the files do not "
+                             "score the same items")
+    return uids
+
+
 def _ensemble_p(sets, kind, corpus, uids) -> np.ndarray:
     return np.mean([[s[kind][corpus][u][1] for u in uids] for s in sets], axis=0)
 
@@ -455,11 +465,7 @@ def ensemble(paths: list[Path], against: list[Path] = ()) -> str:
     for kind in sets[0]:
         per = {}
         for corpus in sorted(sets[0][kind]):
-            uids = sorted(sets[0][kind][corpus])
-            for s in sets[1:] + base:
-                if sorted(s.get(kind, {}).get(corpus, {})) != uids:
-                    raise SystemExit(f"protocols: {kind or 'batch'} {corpus}: the files do not "
-                                     "score the same items")
+            uids = _same_items(sets + base, kind, corpus)
             if any(u not in speakers for u in uids):
                 speakers.update(_manifest_speakers([u for u in uids if u not in speakers]))
             y = [sets[0][kind][corpus][u][0] for u in uids]
@@ -483,7 +489,6 @@ def ensemble(paths: list[Path], against: list[Path] = ()) -> str:
     return "\n".join(lines)
 
 
-
 def errors(paths: list[Path], against: list[Path] = (), by: str = "emotion") -> str:
     """Where an ensemble errs: per corpus and value of a manifest column (the emotion by
     default), the files and how many the ensemble gets wrong (and ``against``'s)."""
@@ -492,11 +497,10 @@ def errors(paths: list[Path], against: list[Path] = (), by: str = "emotion") -> 
     lines = [f"{'corpus':<10} {by:<12} {'class':<5} {'files':>5} {'wrong':>6}"
              + (f" {'baseline':>8}" if base else "")]
     for corpus in sorted(sets[0][""]):
-        uids = sorted(sets[0][""][corpus])
-        for s in sets[1:] + base:
-            if sorted(s[""].get(corpus, {})) != uids:
-                raise SystemExit(f"protocols: {corpus}: the files do not score the same items")
+        uids = _same_items(sets + base, "", corpus)
         value = _manifest_column(uids, by)
+        if all(v is None for v in value.values()):
+            raise SystemExit(f"protocols: the manifests have no {by!r} for the {corpus} files")
         y = np.array([sets[0][""][corpus][u][0] for u in uids])
         wrong = (_ensemble_p(sets, "", corpus, uids) >= 0.5) != y
         wrong_base = (_ensemble_p(base, "", corpus, uids) >= 0.5) != y if base else None
@@ -509,6 +513,7 @@ def errors(paths: list[Path], against: list[Path] = (), by: str = "emotion") -> 
                 line += f" {int(wrong_base[sel].sum()):>8}"
             lines.append(line)
     return "\n".join(lines)
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="arousal evaluation protocols")

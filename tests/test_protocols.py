@@ -77,6 +77,8 @@ def test_errors_counts_wrong_files_per_emotion_and_class(tmp_path):
         protocols.errors([c])
     with pytest.raises(SystemExit, match="same items"):
         protocols.errors([a, c])
+    with pytest.raises(SystemExit, match="no 'gendr' for the emodb files"):
+        protocols.errors([a], by="gendr")
 
 
 def test_ensemble_names_a_missing_or_broken_result_file(tmp_path):
