@@ -417,10 +417,6 @@ def _manifest_column(uids, column: str, manifests: Path = REPO / "data_manifests
     return {u: ids[u.split("#")[0]] for u in uids}
 
 
-def _manifest_speakers(uids, manifests: Path = REPO / "data_manifests") -> dict[str, str]:
-    return _manifest_column(uids, "speaker", manifests)
-
-
 def _same_items(sets, kind, corpus) -> list[str]:
     """The uids that the first prediction set scores; every other set must score the same."""
     uids = sorted(sets[0][kind][corpus])
@@ -467,7 +463,7 @@ def ensemble(paths: list[Path], against: list[Path] = ()) -> str:
         for corpus in sorted(sets[0][kind]):
             uids = _same_items(sets + base, kind, corpus)
             if any(u not in speakers for u in uids):
-                speakers.update(_manifest_speakers([u for u in uids if u not in speakers]))
+                speakers.update(_manifest_column([u for u in uids if u not in speakers], "speaker"))
             y = [sets[0][kind][corpus][u][0] for u in uids]
             p = _ensemble_p(sets, kind, corpus, uids)
             single = [ev.report(y, [s[kind][corpus][u][1] for u in uids])["ua"] for s in sets]
@@ -496,10 +492,10 @@ def errors(paths: list[Path], against: list[Path] = (), by: str = "emotion") -> 
     base = [_prediction_sets(_read_result(f)) for f in against]
     lines = [f"{'corpus':<10} {by:<12} {'class':<5} {'files':>5} {'wrong':>6}"
              + (f" {'baseline':>8}" if base else "")]
-    for corpus in sorted(sets[0][""]):
-        uids = _same_items(sets + base, "", corpus)
-        value = _manifest_column(uids, by)
-        if all(v is None for v in value.values()):
+    items = {corpus: _same_items(sets + base, "", corpus) for corpus in sorted(sets[0][""])}
+    value = _manifest_column([u for uids in items.values() for u in uids], by)  # one read
+    for corpus, uids in items.items():
+        if all(value[u] is None for u in uids):
             raise SystemExit(f"protocols: the manifests have no {by!r} for the {corpus} files")
         y = np.array([sets[0][""][corpus][u][0] for u in uids])
         wrong = (_ensemble_p(sets, "", corpus, uids) >= 0.5) != y
