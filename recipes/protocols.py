@@ -45,7 +45,10 @@ Models: ``lstm`` (the config of ``--config``, default recipes/aggregate/train.ya
 ``--single-task`` zeroes the auxiliary task weights) and ``svm``, the anchor:
 utterance functionals (mean, std, 20/50/80th percentiles of every descriptor
 over active frames) with per-speaker z-normalisation and a linear SVM
-(scikit-learn ``LinearSVC``, balanced class weights). Each LSTM fold draws
+(scikit-learn ``LinearSVC``, balanced class weights); ``--svm-stream N0`` gives each
+test speaker the statistics a stream has instead (the utterances heard so far,
+shrunk towards the training utterances' by N0), to see whether late fusion with
+the anchor (``ensemble`` over both kinds of result file) survives deployment. Each LSTM fold draws
 its early-stopping split from its own training speakers only.
 
 Test-time normalisation is per speaker (unsupervised, labels never read),
@@ -186,24 +189,54 @@ def functionals(x: np.ndarray) -> np.ndarray:
     return np.concatenate([a.mean(0), a.std(0), q.ravel()])
 
 
+def _speaker_z(f: np.ndarray, groups: np.ndarray) -> np.ndarray:
+    """Functionals z-normalised over each group's utterances (whole-speaker statistics)."""
+    z = np.zeros_like(f)
+    for g in np.unique(groups):
+        sel = groups == g
+        mu, sd = f[sel].mean(0), f[sel].std(0)
+        z[sel] = (f[sel] - mu) / np.maximum(sd, 1e-6)
+    return np.nan_to_num(z)
+
+
+def _stream_z(f: np.ndarray, speakers: list[str], prior: np.ndarray, prior_count: float
+              ) -> np.ndarray:
+    """Functionals z-normalised as a stream would: each speaker's utterances in
+    :func:`stream_order`, each by the statistics of those heard so far (itself
+    included), shrunk towards ``prior`` (mean, variance) by ``prior_count`` utterances."""
+    mu0, var0 = prior
+    z = np.zeros_like(f)
+    heard: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
+    for n in stream_order(speakers):
+        k, total, squares = heard.get(speakers[n], (0, 0.0, 0.0))
+        k, total, squares = k + 1, total + f[n], squares + f[n] ** 2
+        heard[speakers[n]] = (k, total, squares)
+        mu = (prior_count * mu0 + total) / (prior_count + k)
+        second = (prior_count * (var0 + mu0**2) + squares) / (prior_count + k)
+        z[n] = (f[n] - mu) / np.maximum(np.sqrt(np.maximum(second - mu**2, 0.0)), 1e-6)
+    return np.nan_to_num(z)
+
+
 def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
-    """Anchor: per-speaker z-normalised functionals + linear SVM; P(high) by Platt-free squashing."""
+    """Anchor: per-speaker z-normalised functionals + linear SVM; P(high) by Platt-free squashing.
+    With ``cfg["svm_stream"]`` (pseudo-utterances), the test speakers' statistics come
+    from their streams (:func:`_stream_z`) instead of all their utterances."""
     from sklearn.svm import LinearSVC
 
     if "F" not in cache:
-        f = np.stack([functionals(it.x) for it in items])
-        groups = np.array([it.group for it in items])
-        z = np.zeros_like(f)
-        for g in np.unique(groups):
-            sel = groups == g
-            mu, sd = f[sel].mean(0), f[sel].std(0)
-            z[sel] = (f[sel] - mu) / np.maximum(sd, 1e-6)
-        cache["F"] = np.nan_to_num(z)
+        cache["raw"] = np.stack([functionals(it.x) for it in items])
+        cache["F"] = _speaker_z(cache["raw"], np.array([it.group for it in items]))
     z = cache["F"]
     y = np.array([it.labels["arousal"] for it in items])
     clf = LinearSVC(C=float(cfg.get("svm_c", 0.01)), class_weight="balanced", max_iter=20000)
     clf.fit(z[train_idx], y[train_idx])
-    d = clf.decision_function(z[test_idx])
+    if cfg.get("svm_stream") is None:
+        d = clf.decision_function(z[test_idx])
+    else:
+        raw = np.nan_to_num(cache["raw"])
+        prior = (raw[train_idx].mean(0), raw[train_idx].var(0))
+        d = clf.decision_function(_stream_z(raw[test_idx], [items[i].speaker for i in test_idx],
+                                            prior, float(cfg["svm_stream"])))
     return 1.0 / (1.0 + np.exp(-2.0 * d))
 
 
@@ -533,6 +566,9 @@ def main(argv=None) -> int:
     p.add_argument("--answer", choices=("speaker", "both"), default="speaker",
                    help="loso/loco/aggregate: members scored on whole speakers: the speaker "
                         "members (as deployed) or both kinds averaged (trains file members)")
+    p.add_argument("--svm-stream", type=float, default=None, metavar="N0",
+                   help="svm: normalise each test speaker's functionals as a stream does "
+                        "(utterances so far, shrunk towards the training ones by N0 utterances)")
     p.add_argument("--tag", default="", help="suffix of the result file name (variants)")
     p.add_argument("--out", default=str(REPO / "runs" / "protocols"))
     p.add_argument("--inputs", nargs="+", default=[], metavar="RESULT.json",
@@ -571,6 +607,7 @@ def main(argv=None) -> int:
     loaded: dict = {}
     for proto, corpus, model_name, single in jobs:
         cfg = _config(args.config, single, args.epochs, args.copies, args.set)
+        cfg["svm_stream"] = args.svm_stream
         if proto != "stream" and args.answer == "speaker":
             cfg["train"]["file_ensemble"] = 0  # whole-speaker statistics: they never answer
         copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
@@ -595,6 +632,7 @@ def main(argv=None) -> int:
         record = {"protocol": proto, "corpus": corpus, "model": variant, "config": args.config,
                   "with_others": bool(args.with_others and proto == "loso"),
                   "epochs": cfg["train"]["epochs"], "copies": copies, "sets": args.set,
+                  "svm_stream": args.svm_stream if model_name == "svm" else None,
                   "tag": args.tag, "tasks": cfg["tasks"], "result": rep}
         (out_dir / f"{name}.json").write_text(json.dumps(record, indent=1) + "\n")
         if proto in ("loco", "stream"):

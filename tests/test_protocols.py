@@ -157,3 +157,22 @@ def test_session_inputs_keep_part_of_each_test_speakers_offset():
     assert out[1] is inputs[1] and out[4] is inputs[4]  # training items untouched
     assert out[0][:, 1].mean() > inputs[0][:, 1].mean() + 0.2  # the high speaker stays high
     assert out[2][:, 1].mean() < inputs[2][:, 1].mean() - 0.2
+
+
+def test_stream_functionals_reach_whole_speaker_statistics_at_the_last_utterance():
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    f = rng.normal(size=(12, 3)) * [1.0, 5.0, 0.2] + [0.0, 10.0, -3.0]
+    speakers = ["a"] * 7 + ["b"] * 5
+    prior = (np.zeros(3), np.ones(3))
+    whole = protocols._speaker_z(f, np.array(speakers))
+    streamed = protocols._stream_z(f, speakers, prior, prior_count=0.0)
+    order = protocols.stream_order(speakers)
+    last = [order[6], order[11]]          # each speaker's last utterance heard
+    assert np.allclose(streamed[last], whole[last])
+    first = [order[0], order[7]]          # heard alone: no spread yet, so not the whole-speaker z
+    assert not np.allclose(streamed[first], whole[first])
+    # a heavy prior: the training statistics rule
+    ruled = protocols._stream_z(f, speakers, prior, prior_count=1e9)
+    assert np.allclose(ruled, f, atol=1e-6)
