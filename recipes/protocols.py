@@ -199,8 +199,8 @@ def _speaker_z(f: np.ndarray, groups: np.ndarray) -> np.ndarray:
     return np.nan_to_num(z)
 
 
-def _stream_z(f: np.ndarray, speakers: list[str], prior: np.ndarray, prior_count: float
-              ) -> np.ndarray:
+def _stream_z(f: np.ndarray, speakers: list[str], prior: tuple[np.ndarray, np.ndarray],
+              prior_count: float) -> np.ndarray:
     """Functionals z-normalised as a stream would: each speaker's utterances in
     :func:`stream_order`, each by the statistics of those heard so far (itself
     included), shrunk towards ``prior`` (mean, variance) by ``prior_count`` utterances."""
