@@ -224,8 +224,9 @@ def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
     from sklearn.svm import LinearSVC
 
     if "F" not in cache:
-        cache["raw"] = np.stack([functionals(it.x) for it in items])
-        cache["F"] = _speaker_z(cache["raw"], np.array([it.group for it in items]))
+        raw = np.stack([functionals(it.x) for it in items])
+        cache["F"] = _speaker_z(raw, np.array([it.group for it in items]))
+        cache["raw"] = np.nan_to_num(raw)  # the stream path's input, cleaned once
     z = cache["F"]
     y = np.array([it.labels["arousal"] for it in items])
     clf = LinearSVC(C=float(cfg.get("svm_c", 0.01)), class_weight="balanced", max_iter=20000)
@@ -233,7 +234,7 @@ def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
     if cfg.get("svm_stream") is None:
         d = clf.decision_function(z[test_idx])
     else:
-        raw = np.nan_to_num(cache["raw"])
+        raw = cache["raw"]
         prior = (raw[train_idx].mean(0), raw[train_idx].var(0))
         d = clf.decision_function(_stream_z(raw[test_idx], [items[i].speaker for i in test_idx],
                                             prior, float(cfg["svm_stream"])))
