@@ -45,10 +45,11 @@ Models: ``lstm`` (the config of ``--config``, default recipes/aggregate/train.ya
 ``--single-task`` zeroes the auxiliary task weights) and ``svm``, the anchor:
 utterance functionals (mean, std, 20/50/80th percentiles of every descriptor
 over active frames) with per-speaker z-normalisation and a linear SVM
-(scikit-learn ``LinearSVC``, balanced class weights); ``--svm-stream N0`` gives each
+(:mod:`ser.anchor`: scikit-learn ``LinearSVC``, balanced class weights); ``--svm-stream N0`` gives each
 test speaker the statistics a stream has instead (the utterances heard so far,
-shrunk towards the training utterances' by N0), to see whether late fusion with
-the anchor (``ensemble`` over both kinds of result file) survives deployment. Each LSTM fold draws
+shrunk towards the training utterances' by N0). Where the config's ``anchor.weight``
+is above 0 (the shipped recipe), the LSTM's predictions are already fused with the
+anchor, as the runtime does: ``--set anchor.weight=0`` gives the networks alone. Each LSTM fold draws
 its early-stopping split from its own training speakers only.
 
 Test-time normalisation is per speaker (unsupervised, labels never read),
@@ -74,7 +75,6 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from ser import evaluate as ev  # noqa: E402
-from ser.normalize import active_mask  # noqa: E402
 
 CORPORA = ("ravdess", "emodb", "emovo")
 DEFAULT_CONFIG = REPO / "recipes" / "aggregate" / "train.yaml"
@@ -120,6 +120,7 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     prior = train.pool_prior(items, train_idx)
     inputs = train.normalise_items(items, cfg, prior)
     members = train.fit_ensemble(items, inputs, list(train_idx), cfg, progress=False, prior=prior)
+    fitted = train.fit_anchor(items, train_idx, cfg)
     keep = float(cfg["normalization"].get("keep_offset") or 0.0)
     if keep > 0:  # test speakers keep that share of their offset from their corpus (ser-eval's rule)
         inputs = session_inputs(items, inputs, test_idx, cfg, prior, keep)
@@ -127,10 +128,16 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     p = np.mean([torch.softmax(train._logits(m.model, inputs, list(test_idx))["arousal"]
                                / m.temperature, 1)[:, 1].numpy()
                  for m in members if answer == "both" or m.context == "speaker"], axis=0)
+    runtime = train.runtime_of([m.model for m in members], prior, cfg,
+                               [m.temperature for m in members], [m.context for m in members],
+                               fitted)
+    if fitted is not None:  # late fusion, as the runtime does where the speaker is known
+        xs = [items[i].x for i in test_idx]
+        stats = runtime.group_stats(xs, [items[i].group for i in test_idx])
+        w = runtime.anchor_weight
+        p = (1.0 - w) * p + w * fitted.p_high(xs, [s.functionals for s in stats])
     if not stream_priors:
         return p
-    runtime = train.runtime_of([m.model for m in members], prior, cfg,
-                               [m.temperature for m in members], [m.context for m in members])
     return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
 
 
@@ -168,77 +175,53 @@ def stream_p_high(runtime, test_items, prior_frames: float, seed: int = 0) -> np
     """P(high) per test item as a deployed stream gives it: one stream per speaker,
     statistics primed by the model's global ones with ``prior_frames`` pseudo-frames and
     updated with each utterance before it is classified (``StreamRecognizer.classify``)."""
-    from ser.normalize import StreamNormalizer
-
-    streams: dict[str, StreamNormalizer] = {}
+    streams: dict = {}
     stats = [None] * len(test_items)
     for n in stream_order([it.speaker for it in test_items], seed):
         it = test_items[n]
-        s = streams.setdefault(it.speaker, StreamNormalizer(runtime.stats, prior_frames,
-                                                            runtime.mean_weight))
-        s.running.update(it.x)
+        s = streams.setdefault(it.speaker, runtime.stream_normalizer(prior_frames))
+        s.update(it.x)
         stats[n] = s.stats()
     return runtime.p_high([it.x for it in test_items], stats)
 
 
-def functionals(x: np.ndarray) -> np.ndarray:
-    a = x[active_mask(x)]
-    if len(a) < 2:
-        a = x
-    q = np.percentile(a, [20, 50, 80], axis=0)
-    return np.concatenate([a.mean(0), a.std(0), q.ravel()])
+def _stream_functional_stats(xs, speakers: list[str], fitted) -> list:
+    """Each utterance's speaker functional statistics as a stream has them: the
+    utterances heard so far in :func:`stream_order` (itself included), shrunk towards
+    the anchor's training statistics by its ``prior_utterances``."""
+    from ser.normalize import RunningStats, functionals
 
-
-def _speaker_z(f: np.ndarray, groups: np.ndarray) -> np.ndarray:
-    """Functionals z-normalised over each group's utterances (whole-speaker statistics)."""
-    z = np.zeros_like(f)
-    for g in np.unique(groups):
-        sel = groups == g
-        mu, sd = f[sel].mean(0), f[sel].std(0)
-        z[sel] = (f[sel] - mu) / np.maximum(sd, 1e-6)
-    return np.nan_to_num(z)
-
-
-def _stream_z(f: np.ndarray, speakers: list[str], prior: tuple[np.ndarray, np.ndarray],
-              prior_count: float) -> np.ndarray:
-    """Functionals z-normalised as a stream would: each speaker's utterances in
-    :func:`stream_order`, each by the statistics of those heard so far (itself
-    included), shrunk towards ``prior`` (mean, variance) by ``prior_count`` utterances."""
-    mu0, var0 = prior
-    z = np.zeros_like(f)
-    heard: dict[str, tuple[int, np.ndarray, np.ndarray]] = {}
+    heard: dict[str, RunningStats] = {}
+    out = [None] * len(xs)
     for n in stream_order(speakers):
-        k, total, squares = heard.get(speakers[n], (0, 0.0, 0.0))
-        k, total, squares = k + 1, total + f[n], squares + f[n] ** 2
-        heard[speakers[n]] = (k, total, squares)
-        mu = (prior_count * mu0 + total) / (prior_count + k)
-        second = (prior_count * (var0 + mu0**2) + squares) / (prior_count + k)
-        z[n] = (f[n] - mu) / np.maximum(np.sqrt(np.maximum(second - mu**2, 0.0)), 1e-6)
-    return np.nan_to_num(z)
+        r = heard.setdefault(speakers[n], RunningStats(len(fitted.prior.mean)))
+        r.update(functionals(xs[n])[None], active_only=False)
+        out[n] = r.stats(fitted.prior, fitted.prior_utterances)
+    return out
 
 
-def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
-    """Anchor: per-speaker z-normalised functionals + linear SVM; P(high) by Platt-free squashing.
-    With ``cfg["svm_stream"]`` (pseudo-utterances), the test speakers' statistics come
-    from their streams (:func:`_stream_z`) instead of all their utterances."""
-    from sklearn.svm import LinearSVC
+def svm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
+    """The anchor (:mod:`ser.anchor`, config ``anchor``; ``svm_c`` overrides its C) on
+    the clean training items; each test speaker's functionals z-normalised with all of
+    its utterances, or with ``cfg["svm_stream"]`` (pseudo-utterances of the training
+    statistics) as its stream has them (:func:`_stream_functional_stats`)."""
+    from ser import anchor
+    from ser.normalize import fit_functional_groups
 
-    if "F" not in cache:
-        raw = np.stack([functionals(it.x) for it in items])
-        cache["F"] = _speaker_z(raw, np.array([it.group for it in items]))
-        cache["raw"] = np.nan_to_num(raw)  # the stream path's input, cleaned once
-    z = cache["F"]
-    y = np.array([it.labels["arousal"] for it in items])
-    clf = LinearSVC(C=float(cfg.get("svm_c", 0.01)), class_weight="balanced", max_iter=20000)
-    clf.fit(z[train_idx], y[train_idx])
-    if cfg.get("svm_stream") is None:
-        d = clf.decision_function(z[test_idx])
+    tr = [items[i] for i in train_idx if "#aug" not in items[i].group]
+    stream = cfg.get("svm_stream")
+    prior_count = float(cfg["anchor"]["prior_utterances"] if stream is None else stream)
+    fitted = anchor.fit([it.x for it in tr], [it.group for it in tr],
+                        [it.labels["arousal"] for it in tr],
+                        float(cfg.get("svm_c", cfg["anchor"]["c"])), prior_count)
+    xs = [items[i].x for i in test_idx]
+    if stream is None:
+        groups = [items[i].group for i in test_idx]
+        table = fit_functional_groups(xs, groups, fitted.prior, fitted.prior_utterances)
+        stats = [table[g] for g in groups]
     else:
-        raw = cache["raw"]
-        prior = (raw[train_idx].mean(0), raw[train_idx].var(0))
-        d = clf.decision_function(_stream_z(raw[test_idx], [items[i].speaker for i in test_idx],
-                                            prior, float(cfg["svm_stream"])))
-    return 1.0 / (1.0 + np.exp(-2.0 * d))
+        stats = _stream_functional_stats(xs, [items[i].speaker for i in test_idx], fitted)
+    return fitted.p_high(xs, stats)
 
 
 # --------------------------------------------------------------------------- protocols
@@ -247,7 +230,6 @@ def svm_fold(items, train_idx, test_idx, cfg, cache: dict) -> np.ndarray:
 def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="speaker"):
     """folds: list of (train_idx, test_idx); returns aggregated report over all test items
     (with ``stream_priors``, LSTM only: ``rep["stream"][prior_frames]`` reports too)."""
-    cache: dict = {}
     y_all, p_all, g_all, uid_all, spk_all = [], [], [], [], []
     ps_all: dict = {pf: [] for pf in stream_priors}
     started = time.perf_counter()
@@ -255,7 +237,7 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
         t0 = time.perf_counter()
         if model_name == "svm":
             tr = [i for i in tr if "#aug" not in items[i].group]
-            p = svm_fold(items, tr, te, cfg, cache)
+            p = svm_fold(items, tr, te, cfg)
         else:
             p = lstm_fold(items, tr, te, cfg, stream_priors, answer)
             if stream_priors:

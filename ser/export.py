@@ -26,6 +26,10 @@ key                         shape           meaning
 ``att.v``                   (A,)            attention scoring vector: score_t = v . tanh(W h_t + b)
 ``head.{name}.w``           (C, H or H+2D)  head ``name``; C classes, or 1 for a score head
 ``head.{name}.b``           (C,)
+``anchor.w``, ``anchor.b``  (5D,), ()       optional linear anchor (:mod:`ser.anchor`), float64:
+                                            weights over z-normalised functionals
+``anchor.mean``             (5D,) float64   training utterances' functional mean (stream prior)
+``anchor.std``              (5D,) float64   their standard deviation
 ==========================  ==============  =============================================
 
 ``config`` keys: ``members`` (K), ``input_dim``, ``hidden``, ``layers``, ``pooling`` (``mean`` |
@@ -60,6 +64,15 @@ own, the ``speaker`` members otherwise, or all K when
 ``normalization.keep_offset`` (optional, default 0; inference only) is the share of a
 speaker's mean offset from its session's pooled statistics that normalisation keeps
 (:meth:`ser.runtime.ArousalModel.session`).
+
+``anchor`` (optional config object, with the ``anchor.*`` arrays): ``weight`` (the
+anchor's share of the fused P(high)), ``prior_utterances`` (pseudo-utterances of the
+training functional statistics in a speaker's or stream's), ``scale`` (P(high) =
+sigmoid(scale * (w . z + b))), ``count`` (training utterances). Functionals are the mean, std and
+20th / 50th / 80th percentiles of each descriptor over the active frames, in that
+order (``ser.normalize.functionals``); z = clip((f - speaker mean) / speaker std, +-10).
+Where the speaker members answer and the speaker's functional statistics are known,
+P(high) = (1 - weight) * networks + weight * anchor.
 """
 
 from __future__ import annotations
@@ -70,6 +83,7 @@ from pathlib import Path
 import numpy as np
 
 from ser import features
+from ser.anchor import LinearAnchor
 from ser.normalize import Stats
 from ser.runtime import FORMAT, ArousalModel
 
@@ -140,23 +154,37 @@ def build_config(models, stats: Stats, decimate: int, clip: float, temperature=1
     return config
 
 
-def _arrays(models, stats: Stats) -> dict[str, np.ndarray]:
+def _arrays(models, stats: Stats, anchor: LinearAnchor | None = None) -> dict[str, np.ndarray]:
     per = [model_arrays(m) for m in _as_list(models)]
     arrays = {k: np.stack([a[k] for a in per]) for k in per[0]}
     arrays["norm.mean"] = np.asarray(stats.mean, np.float64)
     arrays["norm.std"] = np.asarray(stats.std, np.float64)
+    if anchor is not None:
+        arrays["anchor.w"] = np.asarray(anchor.w, np.float64)
+        arrays["anchor.b"] = np.asarray(anchor.b, np.float64)
+        arrays["anchor.mean"] = np.asarray(anchor.prior.mean, np.float64)
+        arrays["anchor.std"] = np.asarray(anchor.prior.std, np.float64)
     return arrays
+
+
+def anchor_config(anchor: LinearAnchor, weight: float) -> dict:
+    """The config entry of an exported anchor fused at ``weight``."""
+    return {"weight": float(weight), "prior_utterances": anchor.prior_utterances,
+            "scale": anchor.scale, "count": float(anchor.prior.count)}
 
 
 def export(models, path: str | Path, stats: Stats, decimate: int, clip: float,
            temperature=1.0, normalization: dict | None = None, trim_margin: int | None = None,
-           **extra) -> Path:
+           anchor: LinearAnchor | None = None, anchor_weight: float = 0.5, **extra) -> Path:
     """Write ``models`` (one MultiTaskLSTM or a list: an ensemble, one temperature
-    each) with their shared normalisation statistics to ``path`` (.npz)."""
+    each) with their shared normalisation statistics to ``path`` (.npz); with a linear
+    ``anchor``, fused at ``anchor_weight`` where the speaker is known."""
     path = Path(path)
+    if anchor is not None:
+        extra["anchor"] = anchor_config(anchor, anchor_weight)
     config = build_config(models, stats, decimate, clip, temperature, normalization,
                           trim_margin, **extra)
-    arrays = _arrays(models, stats)
+    arrays = _arrays(models, stats, anchor)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "wb") as fh:
         np.savez(fh, format=np.array(FORMAT), config=np.array(json.dumps(config)), **arrays)
@@ -165,8 +193,11 @@ def export(models, path: str | Path, stats: Stats, decimate: int, clip: float,
 
 def to_runtime(models, stats: Stats, decimate: int, clip: float, temperature=1.0,
                normalization: dict | None = None, trim_margin: int | None = None,
+               anchor: LinearAnchor | None = None, anchor_weight: float = 0.5,
                **extra) -> ArousalModel:
     """The numpy runtime of ``models`` without a file (for validation inside training)."""
+    if anchor is not None:
+        extra["anchor"] = anchor_config(anchor, anchor_weight)
     config = build_config(models, stats, decimate, clip, temperature, normalization, trim_margin,
                           **extra)
-    return ArousalModel(config, _arrays(models, stats))
+    return ArousalModel(config, _arrays(models, stats, anchor))

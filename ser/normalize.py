@@ -14,6 +14,11 @@ The statistics come from one of four groupings:
 Only active frames count (those within :data:`ACTIVE_RANGE_DB` of the
 utterance's loud frames), so leading silence does not shift the statistics.
 
+The same groupings also give statistics of utterance *functionals* (mean, std and
+percentiles of each descriptor over an utterance, :func:`functionals`), counted in
+utterances: the linear anchor (:mod:`ser.anchor`) z-normalises functionals with
+its speaker's, and a :class:`Stats` carries them beside the frame statistics.
+
 Speakers who only ever show one arousal class are the trap of per-speaker
 normalisation: subtracting their own mean erases part of what sets them apart.
 Three guards, all configurable: group statistics are shrunk towards the global
@@ -32,7 +37,7 @@ channel.
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -51,13 +56,25 @@ def active_mask(x: np.ndarray) -> np.ndarray:
     return energy >= np.percentile(energy, 95) - ACTIVE_RANGE_DB
 
 
+def functionals(x: np.ndarray) -> np.ndarray:
+    """One utterance's descriptors summarised over its active frames (all frames when
+    fewer than two are active): mean, std, 20th, 50th and 80th percentile, (5 D,)."""
+    a = x[active_mask(x)]
+    if len(a) < 2:
+        a = x
+    q = np.percentile(a, [20, 50, 80], axis=0)
+    return np.nan_to_num(np.concatenate([a.mean(0), a.std(0), q.ravel()]))
+
+
 @dataclass(frozen=True)
 class Stats:
-    """Per-feature mean and standard deviation (float64) and the frames behind them."""
+    """Per-feature mean and standard deviation (float64) and the frames behind them;
+    ``functionals``: the same group's statistics of utterance functionals, where known."""
 
     mean: np.ndarray
     std: np.ndarray
     count: float
+    functionals: Stats | None = None
 
     def apply(self, x: np.ndarray) -> np.ndarray:
         """z-normalised float32 copy of ``x``."""
@@ -144,6 +161,17 @@ def fit_session_groups(features: Sequence[np.ndarray], groups: Sequence[Hashable
     return {g: r.stats(refs[home[g]], prior_frames, mean_weight) for g, r in running.items()}
 
 
+def fit_functional_groups(features: Sequence[np.ndarray], groups: Sequence[Hashable],
+                          prior: Stats, prior_count: float) -> dict[Hashable, Stats]:
+    """Statistics of utterance functionals per group, shrunk towards ``prior`` (the
+    training utterances') by ``prior_count`` pseudo-utterances."""
+    running: dict[Hashable, RunningStats] = {}
+    for x, g in zip(features, groups, strict=True):
+        running.setdefault(g, RunningStats(len(prior.mean))).update(
+            functionals(x)[None], active_only=False)
+    return {g: r.stats(prior, prior_count) for g, r in running.items()}
+
+
 def normalize_grouped(features: Sequence[np.ndarray], groups: Sequence[Hashable],
                       prior: Stats | None = None, prior_frames: float = 0.0,
                       mean_weight: float = 1.0) -> list[np.ndarray]:
@@ -173,25 +201,38 @@ class StreamNormalizer:
     (mostly) the prior and the stream adapts as it speaks. With a ``session`` the
     stream's frames also feed the session's, and the stream is shrunk towards the
     session's statistics, ``mean_weight`` then keeping part of its offset from them.
+    With a ``functional_prior`` (Stats of utterance functionals) the stream also keeps
+    its utterances' functional statistics, shrunk towards it by
+    ``functional_prior_count`` utterances (the linear anchor's input; no session).
     """
 
     def __init__(self, prior: Stats, prior_frames: float = 3000.0, mean_weight: float = 1.0,
-                 session: Session | None = None):
+                 session: Session | None = None, functional_prior: Stats | None = None,
+                 functional_prior_count: float = 1.0):
         self.prior = prior
         self.prior_frames = float(prior_frames)
         self.mean_weight = float(mean_weight)
         self.session = session
         self.running = RunningStats(len(prior.mean))
+        self.functional_prior = functional_prior
+        self.functional_prior_count = float(functional_prior_count)
+        self.heard = None if functional_prior is None else RunningStats(len(functional_prior.mean))
 
     def update(self, x: np.ndarray) -> None:
         """Add one utterance's frames (active ones only) to the stream and its session."""
         self.running.update(x)
         if self.session is not None:
             self.session.running.update(x)
+        if self.heard is not None:
+            self.heard.update(functionals(x)[None], active_only=False)
 
     def stats(self) -> Stats:
         ref = self.prior if self.session is None else self.session.stats()
-        return self.running.stats(ref, self.prior_frames, self.mean_weight)
+        out = self.running.stats(ref, self.prior_frames, self.mean_weight)
+        if self.heard is None:
+            return out
+        return replace(out, functionals=self.heard.stats(self.functional_prior,
+                                                         self.functional_prior_count))
 
     def push(self, x: np.ndarray) -> np.ndarray:
         self.update(x)

@@ -25,6 +25,12 @@ whose own statistics erase it. (Averaging both kinds kept held-out corpora's
 score and gained much on such speakers, but lost within a corpus: the shipped
 model does not; model card.)
 
+Where the speaker members answer and the statistics carry the speaker's functional
+statistics (``Stats.functionals``: :meth:`ArousalModel.group_stats`, a stream's
+:meth:`ArousalModel.normalizer`), a model with a linear anchor (``anchor`` in its
+config, :mod:`ser.anchor`) averages its P(high) with the networks', by the share
+``anchor.weight`` (late fusion; model card).
+
 Utterances are sorted by length and run in padded batches, so a 10-minute
 file of a few hundred utterances costs a few dozen matrix products per step.
 Padding sits after the last real step: a forward LSTM's real outputs do not
@@ -39,17 +45,20 @@ from __future__ import annotations
 import json
 import zipfile
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from ser import features
+from ser.anchor import LinearAnchor
 from ser.errors import InputError
 from ser.normalize import (
     Session,
     Stats,
     StreamNormalizer,
     active_mask,
+    fit_functional_groups,
     fit_groups,
     fit_session_groups,
 )
@@ -111,6 +120,25 @@ def _softmax(x: np.ndarray) -> np.ndarray:
     return e / e.sum(axis=-1, keepdims=True)
 
 
+def _anchor(config: dict, weights: dict, dim: int) -> tuple[LinearAnchor | None, float]:
+    """The linear anchor of a model file (``anchor.*`` arrays, ``anchor`` config), or None."""
+    spec = config.get("anchor")
+    if not spec:
+        return None, 0.0
+    w = np.asarray(weights["anchor.w"], np.float64).reshape(-1)
+    mean = np.asarray(weights["anchor.mean"], np.float64).reshape(-1)
+    std = np.asarray(weights["anchor.std"], np.float64).reshape(-1)
+    if not w.size == mean.size == std.size == 5 * dim:
+        raise ValueError(f"anchor arrays must hold {5 * dim} functionals")
+    weight = float(spec.get("weight", 0.5))
+    if not 0.0 <= weight <= 1.0:
+        raise ValueError("anchor.weight must be in [0, 1]")
+    prior = Stats(mean, std, float(spec.get("count", 0.0)))
+    return LinearAnchor(w, float(np.asarray(weights["anchor.b"]).reshape(-1)[0]), prior,
+                        float(spec.get("prior_utterances", 1.0)),
+                        float(spec.get("scale", 2.0))), weight
+
+
 class ArousalModel:
     """The exported model: ``predict(features_list)`` gives P(low), P(high) per utterance."""
 
@@ -126,7 +154,7 @@ class ArousalModel:
         stacked = self.members > 0  # format /2; /1 holds one network without the member axis
         self.members = max(self.members, 1)
         self.w = {k: np.ascontiguousarray(v if stacked else v[None], dtype=np.float32)
-                  for k, v in weights.items() if not k.startswith("norm.")}
+                  for k, v in weights.items() if not k.startswith(("norm.", "anchor."))}
         for k, v in self.w.items():
             if v.shape[0] != self.members:
                 raise ValueError(f"{k} holds {v.shape[0]} members, config says {self.members}")
@@ -167,12 +195,13 @@ class ArousalModel:
             raise ValueError(f"member_context must give speaker or file for each of the "
                              f"{self.members} members")
         self.member_context = tuple(contexts)
+        self.anchor, self.anchor_weight = _anchor(config, weights, len(self.stats.mean))
         self._kinds: dict[str, ArousalModel] = {}
         if len(set(contexts)) > 1:  # one sub-model per kind, sharing the input pipeline
             for kind in MEMBER_CONTEXTS:
                 keep = [k for k, c in enumerate(contexts) if c == kind]
                 sub = dict(config, members=len(keep), member_context=[kind] * len(keep),
-                           temperature=[float(self.temperatures[k]) for k in keep])
+                           temperature=[float(self.temperatures[k]) for k in keep], anchor=None)
                 arrays = {k: v[keep] for k, v in self.w.items()}
                 arrays["norm.mean"], arrays["norm.std"] = self.stats.mean, self.stats.std
                 self._kinds[kind] = ArousalModel(sub, arrays, source)
@@ -222,9 +251,17 @@ class ArousalModel:
         """Fresh per-stream statistics (one per microphone), primed with the global ones;
         with a ``session`` (:meth:`session`), primed with the session's and keeping
         ``keep_offset`` of the stream's mean offset from them."""
+        return self.stream_normalizer(self.prior_frames, session)
+
+    def stream_normalizer(self, prior_frames: float,
+                          session: Session | None = None) -> StreamNormalizer:
+        """:meth:`normalizer` with another per-stream prior (the stream protocol's)."""
+        fun = {} if self.anchor is None else {
+            "functional_prior": self.anchor.prior,
+            "functional_prior_count": self.anchor.prior_utterances}
         if session is None:
-            return StreamNormalizer(self.stats, self.prior_frames, self.mean_weight)
-        return StreamNormalizer(self.stats, self.prior_frames, 1.0 - self.keep_offset, session)
+            return StreamNormalizer(self.stats, prior_frames, self.mean_weight, **fun)
+        return StreamNormalizer(self.stats, prior_frames, 1.0 - self.keep_offset, session, **fun)
 
     def group_stats(self, features_list: Sequence[np.ndarray], groups: Sequence,
                     sessions: Sequence | None = None) -> list[Stats]:
@@ -237,6 +274,10 @@ class ArousalModel:
         else:
             table = fit_groups(features_list, groups, prior=self.stats,
                                prior_frames=self.prior_frames, mean_weight=self.mean_weight)
+        if self.anchor is not None:  # the speaker's own functionals, whatever the session
+            fun = fit_functional_groups(features_list, groups, self.anchor.prior,
+                                        self.anchor.prior_utterances)
+            table = {g: replace(s, functionals=fun[g]) for g, s in table.items()}
         return [table[g] for g in groups]
 
     def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
@@ -350,21 +391,40 @@ class ArousalModel:
         else:
             per = list(stats)
         inputs = [self.prepare(f, s) for f, s in zip(features_list, per, strict=True)]
+        if answer is not None and answer not in ("speaker", "file", "both"):
+            raise ValueError(f"answer must be speaker, file or both, not {answer!r}")
         if not self._kinds:
-            return self.forward(inputs)["arousal"]
-        if answer is not None:
-            if answer not in ("speaker", "file", "both"):
-                raise ValueError(f"answer must be speaker, file or both, not {answer!r}")
-            kinds = [answer] * len(inputs)
+            out = self.forward(inputs)["arousal"]
+            kinds = [answer or self.member_context[0]] * len(inputs)
         else:
-            if heard is None:
-                heard = self.heard_frames(features_list, per)
-            kinds = self.answering(heard)
-        out = np.zeros((len(inputs), len(self.classes)), np.float32)
-        for kind, part in {**self._kinds, "both": self}.items():
-            idx = [n for n, k in enumerate(kinds) if k == kind]
-            if idx:
-                out[idx] = part.forward([inputs[n] for n in idx])["arousal"]
+            if answer is not None:
+                kinds = [answer] * len(inputs)
+            else:
+                if heard is None:
+                    heard = self.heard_frames(features_list, per)
+                kinds = self.answering(heard)
+            out = np.zeros((len(inputs), len(self.classes)), np.float32)
+            for kind, part in {**self._kinds, "both": self}.items():
+                idx = [n for n, k in enumerate(kinds) if k == kind]
+                if idx:
+                    out[idx] = part.forward([inputs[n] for n in idx])["arousal"]
+        return self._fuse(out, features_list, per, kinds)
+
+    def _fuse(self, out: np.ndarray, features_list, per, kinds) -> np.ndarray:
+        """Late fusion with the anchor where the speaker members answer and the
+        speaker's functional statistics are known."""
+        if self.anchor is None or self.anchor_weight <= 0:
+            return out
+        idx = [n for n, (s, k) in enumerate(zip(per, kinds, strict=True))
+               if k != "file" and s is not None and s.functionals is not None]
+        if not idx:
+            return out
+        p = self.anchor.p_high([features_list[n] for n in idx], [per[n].functionals for n in idx])
+        hi = self.classes.index("high")
+        fused = (1.0 - self.anchor_weight) * out[idx, hi] + self.anchor_weight * p
+        out = out.copy()
+        out[idx, hi] = fused
+        out[idx, 1 - hi] = 1.0 - fused
         return out
 
     def p_high(self, features_list: Sequence[np.ndarray], stats=None,

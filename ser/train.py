@@ -16,6 +16,9 @@ The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
   then ``train.file_ensemble`` file members that learn from every file
   normalised alone, for utterances whose speaker is unheard
   (:mod:`ser.runtime`);
+- :func:`fit_anchor` fits the linear anchor (:mod:`ser.anchor`) on the clean
+  training files when ``anchor.weight`` > 0, for late fusion where the speaker is
+  known;
 - :func:`run` is ``ser-train``: all of the above plus checkpoints
   (``torch.save`` of state_dicts), a JSON Lines log per epoch and the exported
   ``model.npz``. Under ``torchrun`` it trains with DistributedDataParallel
@@ -45,9 +48,11 @@ import numpy as np
 import torch
 import yaml
 
+from ser import anchor
 from ser import evaluate as ev
 from ser import features as feat
 from ser import manifest as mf
+from ser.anchor import LinearAnchor
 from ser.errors import InputError
 from ser.export import export, to_runtime
 from ser.model import CLASS_HEADS, MultiTaskLSTM, multitask_loss
@@ -70,6 +75,7 @@ DEFAULTS: dict = {
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
               "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0},
+    "anchor": {"weight": 0.0, "c": 0.01, "prior_utterances": 1.0},
     "output": "runs/model",
 }
 
@@ -115,6 +121,12 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
             raise InputError(path or "config", f"train.{key} must be a whole number >= {low}")
     if "arousal" not in cfg["tasks"]:
         raise InputError(path or "config", "tasks must include arousal")
+    for key, low, high in (("weight", 0.0, 1.0), ("c", 1e-9, None), ("prior_utterances", 0.0, None)):
+        value = cfg["anchor"][key]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < low \
+                or (high is not None and value > high):
+            bounds = f"in [{low:g}, {high:g}]" if high is not None else "above 0" if low else ">= 0"
+            raise InputError(path or "config", f"anchor.{key} must be a number {bounds}")
     return cfg
 
 
@@ -589,6 +601,7 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
             summary[key] = _mean_report(reports)
     norm = deployed_normalization(cfg)
     if rank == 0:
+        fitted = fit_anchor(items, every, cfg)
         record = {"training": {"config": cfg, **{k: v for k, v in summary.items()
                                                  if not k.startswith("validation")}},
                   "metrics": summary.get("validation", {})}
@@ -597,6 +610,7 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
         export([m.model for m in members], out_dir / "model.npz", prior,
                cfg["features"]["decimate"], cfg["features"]["clip"],
                [m.temperature for m in members], norm, cfg["features"].get("trim_margin"),
+               anchor=fitted, anchor_weight=float(cfg["anchor"]["weight"]),
                member_context=[m.context for m in members], **record)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if dist is not None:
@@ -614,6 +628,18 @@ def _mean_report(reports: list[dict]) -> dict:
     return {**out, "temperature": [r["temperature"] for r in reports], "members": reports}
 
 
+def fit_anchor(items: list[Item], idx, cfg: dict) -> LinearAnchor | None:
+    """The linear anchor on the clean items of idx (augmented copies left out: it needs
+    no more data, and their groups are not speakers), or None where ``anchor.weight`` is 0."""
+    spec = cfg["anchor"]
+    if float(spec["weight"]) <= 0:
+        return None
+    clean = [items[i] for i in idx if "#aug" not in items[i].group]
+    return anchor.fit([it.x for it in clean], [it.group for it in clean],
+                      [it.labels["arousal"] for it in clean], float(spec["c"]),
+                      float(spec["prior_utterances"]))
+
+
 def deployed_normalization(cfg: dict) -> dict:
     """The exported model's normalisation: ``stream_prior_frames``, when set, replaces
     ``prior_frames`` (training's per-speaker prior) as the per-stream prior."""
@@ -625,10 +651,12 @@ def deployed_normalization(cfg: dict) -> dict:
     return norm
 
 
-def runtime_of(model, prior: Stats, cfg: dict, temperature, member_context=None):
+def runtime_of(model, prior: Stats, cfg: dict, temperature, member_context=None,
+               fitted_anchor: LinearAnchor | None = None):
     """The numpy runtime for a freshly trained model or ensemble (a list of models,
     one temperature each, and their ``member_context``; used by the protocol runners)."""
     norm = deployed_normalization(cfg)
     return to_runtime(model, prior, cfg["features"]["decimate"], cfg["features"]["clip"],
                       temperature, norm, cfg["features"].get("trim_margin"),
+                      anchor=fitted_anchor, anchor_weight=float(cfg["anchor"]["weight"]),
                       member_context=member_context)

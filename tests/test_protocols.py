@@ -162,17 +162,49 @@ def test_session_inputs_keep_part_of_each_test_speakers_offset():
 def test_stream_functionals_reach_whole_speaker_statistics_at_the_last_utterance():
     import numpy as np
 
+    from ser import anchor
+    from ser.normalize import fit_functional_groups
+
     rng = np.random.default_rng(0)
-    f = rng.normal(size=(12, 3)) * [1.0, 5.0, 0.2] + [0.0, 10.0, -3.0]
+    d = 27
+    xs = [rng.normal(size=(40, d)) + (k % 3) for k in range(12)]
     speakers = ["a"] * 7 + ["b"] * 5
-    prior = (np.zeros(3), np.ones(3))
-    whole = protocols._speaker_z(f, np.array(speakers))
-    streamed = protocols._stream_z(f, speakers, prior, prior_count=0.0)
+    fitted = anchor.fit(xs, speakers, [k % 2 for k in range(12)], prior_utterances=1.0)
+    whole = fit_functional_groups(xs, speakers, fitted.prior, 1.0)
+    streamed = protocols._stream_functional_stats(xs, speakers, fitted)
     order = protocols.stream_order(speakers)
-    last = [order[6], order[11]]          # each speaker's last utterance heard
-    assert np.allclose(streamed[last], whole[last])
-    first = [order[0], order[7]]          # heard alone: no spread yet, so not the whole-speaker z
-    assert not np.allclose(streamed[first], whole[first])
-    # a heavy prior: the training statistics rule
-    ruled = protocols._stream_z(f, speakers, prior, prior_count=1e9)
-    assert np.allclose(ruled, f, atol=1e-6)
+    for n in (order[6], order[11]):       # each speaker's last utterance heard
+        assert np.allclose(streamed[n].mean, whole[speakers[n]].mean)
+        assert np.allclose(streamed[n].std, whole[speakers[n]].std)
+    for n in (order[0], order[7]):        # heard first: the prior weighs half
+        assert streamed[n].count == 1
+        assert not np.allclose(streamed[n].mean, whole[speakers[n]].mean)
+
+
+def test_lstm_folds_fuse_the_anchor_as_the_svm_folds_score_it(tmp_path, monkeypatch):
+    """With ``anchor.weight`` the LSTM's P(high) is the weighted mean of the networks'
+    (weight 0) and the anchor's (``--model svm``, whole speakers)."""
+    import sys
+
+    import numpy as np
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_train import make_corpus
+
+    from ser import train
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    manifest = make_corpus(tmp_path / "data", speakers=4, per_class=3)
+    over = {"train": {"epochs": 2, "batch_size": 8}, "data": {"val_fraction": 0.34}}
+    cfg = train.load_config(None, {**over, "anchor": {"weight": 0.25}})
+    alone = train.load_config(None, over)
+    items, _ = train.load_items(train.read_manifests([manifest]), cfg, copies=0)
+    test = [i for i, it in enumerate(items) if it.speaker == "toy_0"]
+    rest = [i for i in range(len(items)) if i not in test]
+    fused = protocols.lstm_fold(items, rest, test, cfg)
+    net = protocols.lstm_fold(items, rest, test, alone)
+    svm = protocols.svm_fold(items, rest, test, cfg)
+    assert np.allclose(fused, 0.75 * net + 0.25 * svm, atol=1e-6)
+    assert not np.allclose(fused, net)
+    streamed = protocols.svm_fold(items, rest, test, {**cfg, "svm_stream": 1.0})
+    assert streamed.shape == svm.shape and not np.allclose(streamed, svm)
