@@ -62,8 +62,20 @@ def functionals(x: np.ndarray) -> np.ndarray:
     a = x[active_mask(x)]
     if len(a) < 2:
         a = x
-    q = np.percentile(a, [20, 50, 80], axis=0)
-    return np.nan_to_num(np.concatenate([a.mean(0), a.std(0), q.ravel()]))
+    return np.nan_to_num(np.concatenate([a.mean(0), a.std(0), _quantiles(a, (0.2, 0.5, 0.8))]))
+
+
+def _quantiles(a: np.ndarray, qs) -> np.ndarray:
+    """``np.percentile(a, 100 * qs, axis=0).ravel()`` (linear interpolation) from one sort:
+    several times faster on an utterance, which the stream latency budget feels."""
+    a = np.sort(a, axis=0)
+    out = []
+    for q in qs:
+        pos = q * (len(a) - 1)
+        lo = int(np.floor(pos))
+        hi = min(lo + 1, len(a) - 1)
+        out.append(a[lo] + (pos - lo) * (a[hi] - a[lo]))
+    return np.concatenate(out)
 
 
 @dataclass(frozen=True)
