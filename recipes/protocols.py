@@ -109,8 +109,10 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     """P(high) for test items from an LSTM (or ``train.ensemble`` members, averaged)
     trained on train items, each member early-stopped on its own held-out speakers.
 
-    With ``stream_priors`` also returns ``{prior_frames: P(high)}`` of the
-    streaming protocol (:func:`stream_p_high`) on the same test items. ``answer="both"``
+    With ``stream_priors`` also returns ``{label: P(high)}``: ``"300"`` etc., the
+    streaming protocol (:func:`stream_p_high`) on the same test items, and with an
+    anchor the networks alone beside them (``"batch-networks"``, ``"300-networks"``),
+    so one run gives the paired comparison. ``answer="both"``
     averages the file members too over the whole-speaker inputs (a candidate rule)."""
     import torch
 
@@ -131,6 +133,7 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     runtime = train.runtime_of([m.model for m in members], prior, cfg,
                                [m.temperature for m in members], [m.context for m in members],
                                fitted)
+    alone = p
     if fitted is not None:  # late fusion, as the runtime does where the speaker is known
         xs = [items[i].x for i in test_idx]
         stats = runtime.group_stats(xs, [items[i].group for i in test_idx])
@@ -138,7 +141,14 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
         p = (1.0 - w) * p + w * fitted.p_high(xs, [s.functionals for s in stats])
     if not stream_priors:
         return p
-    return p, {pf: stream_p_high(runtime, [items[i] for i in test_idx], pf) for pf in stream_priors}
+    test = [items[i] for i in test_idx]
+    out = {f"{pf:g}": stream_p_high(runtime, test, pf) for pf in stream_priors}
+    if fitted is not None:
+        out["batch-networks"] = alone
+        alone_rt = train.runtime_of([m.model for m in members], prior, cfg,
+                                    [m.temperature for m in members], [m.context for m in members])
+        out.update({f"{pf:g}-networks": stream_p_high(alone_rt, test, pf) for pf in stream_priors})
+    return p, out
 
 
 def session_inputs(items, inputs, test_idx, cfg, prior, keep: float) -> list:
@@ -229,9 +239,10 @@ def svm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
 
 def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="speaker"):
     """folds: list of (train_idx, test_idx); returns aggregated report over all test items
-    (with ``stream_priors``, LSTM only: ``rep["stream"][prior_frames]`` reports too)."""
+    (with ``stream_priors``, LSTM only: ``rep["stream"][label]`` reports too, labels of
+    :func:`lstm_fold`)."""
     y_all, p_all, g_all, uid_all, spk_all = [], [], [], [], []
-    ps_all: dict = {pf: [] for pf in stream_priors}
+    ps_all: dict = {}
     started = time.perf_counter()
     for n, (tr, te) in enumerate(folds, 1):
         t0 = time.perf_counter()
@@ -242,8 +253,8 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
             p = lstm_fold(items, tr, te, cfg, stream_priors, answer)
             if stream_priors:
                 p, ps = p
-                for pf in stream_priors:
-                    ps_all[pf] += list(ps[pf])
+                for key, v in ps.items():
+                    ps_all.setdefault(key, []).extend(v)
         y = [items[i].labels["arousal"] for i in te]
         fold_ua = ev.scores(y, (np.asarray(p) >= 0.5).astype(int))["ua"]
         print(f"  {label} fold {n}/{len(folds)}: test {len(te)} UA {100 * fold_ua:.1f} "
@@ -258,10 +269,10 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
     rep["predictions"] = {"uid": uid_all, "corpus": g_all, "y": [int(v) for v in y_all],
                           "p": [round(float(v), 6) for v in p_all], "speaker": spk_all}
     if stream_priors:
-        rep["stream"] = {f"{pf:g}": ev.report(y_all, ps_all[pf], g_all) for pf in stream_priors}
-        for pf in stream_priors:
-            rep["stream"][f"{pf:g}"]["predictions"] = {
-                "uid": uid_all, "p": [round(float(v), 6) for v in ps_all[pf]]}
+        rep["stream"] = {key: ev.report(y_all, v, g_all) for key, v in ps_all.items()}
+        for key, v in ps_all.items():
+            rep["stream"][key]["predictions"] = {"uid": uid_all,
+                                                 "p": [round(float(q), 6) for q in v]}
     rep["seconds"] = round(time.perf_counter() - started, 1)
     rep["folds"] = len(folds)
     return rep
@@ -291,9 +302,9 @@ def loco(items, model_name, cfg, stream_priors=(), answer="speaker"):
                                  stream_priors, answer)
     out["mean_ua"] = float(np.mean([out[c]["ua"] for c in corpora]))
     if stream_priors:
-        out["stream_mean_ua"] = {f"{pf:g}": float(np.mean([out[c]["stream"][f"{pf:g}"]["ua"]
-                                                         for c in corpora]))
-                                 for pf in stream_priors}
+        out["stream_mean_ua"] = {key: float(np.mean([out[c]["stream"][key]["ua"]
+                                                    for c in corpora]))
+                                 for key in out[corpora[0]]["stream"]}
     return out
 
 

@@ -208,3 +208,30 @@ def test_lstm_folds_fuse_the_anchor_as_the_svm_folds_score_it(tmp_path, monkeypa
     assert not np.allclose(fused, net)
     streamed = protocols.svm_fold(items, rest, test, {**cfg, "svm_stream": 1.0})
     assert streamed.shape == svm.shape and not np.allclose(streamed, svm)
+
+
+def test_stream_folds_with_an_anchor_keep_the_networks_alone_beside(tmp_path, monkeypatch):
+    """One stream run gives fused and networks-alone predictions, for a paired comparison."""
+    import sys
+
+    import numpy as np
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_train import make_corpus
+
+    from ser import train
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    manifest = make_corpus(tmp_path / "data", speakers=4, per_class=3)
+    over = {"train": {"epochs": 2, "batch_size": 8}, "data": {"val_fraction": 0.34}}
+    cfg = train.load_config(None, {**over, "anchor": {"weight": 0.5}})
+    items, _ = train.load_items(train.read_manifests([manifest]), cfg, copies=0)
+    test = [i for i, it in enumerate(items) if it.speaker == "toy_0"]
+    rest = [i for i in range(len(items)) if i not in test]
+    fused, streams = protocols.lstm_fold(items, rest, test, cfg, stream_priors=(300.0,))
+    assert sorted(streams) == ["300", "300-networks", "batch-networks"]
+    alone = protocols.lstm_fold(items, rest, test, train.load_config(None, over))
+    assert np.allclose(streams["batch-networks"], alone, atol=1e-6)
+    assert not np.allclose(streams["300"], streams["300-networks"])
+    rep = protocols._run_folds(items, [(rest, test)], "lstm", cfg, "t", (300.0,))
+    assert sorted(rep["stream"]) == ["300", "300-networks", "batch-networks"]
