@@ -36,6 +36,11 @@ def test_shipped_model_matches_its_recipe():
     assert len(model.temperatures) == model.members
     trained = {name for name, weight in recipe["tasks"].items() if weight > 0}
     assert "arousal" in trained and trained <= set(model.heads)
+    fused = float((recipe.get("anchor") or {}).get("weight", 0.0))
+    assert (model.anchor is not None) == (fused > 0)
+    if fused:
+        assert model.anchor_weight == fused
+        assert model.anchor.prior_utterances == float(recipe["anchor"]["prior_utterances"])
 
 
 def test_single_corpus_recipes_train_what_the_aggregate_recipe_trains():
@@ -45,6 +50,6 @@ def test_single_corpus_recipes_train_what_the_aggregate_recipe_trains():
     base = load_config(RECIPE)
     for corpus in ("ravdess", "emodb", "emovo"):
         cfg = load_config(RECIPE.parent.parent / corpus / "train.yaml")
-        for section in ("features", "normalization", "augment", "model", "tasks", "train"):
+        for section in ("features", "normalization", "augment", "model", "tasks", "train", "anchor"):
             assert cfg[section] == base[section], (corpus, section)
         assert cfg["data"]["train"] == [f"data_manifests/{corpus}.jsonl"]

@@ -44,4 +44,8 @@ train:
                            # files; they answer lone files and young streams (MODEL_CARD.md)
   seed: 0
   threads: 1
+anchor:                    # linear SVM on speaker-z functionals, fused where the speaker is known
+  weight: 0.5              # its share of P(high) (LOSO 6 folds: RAVDESS 90.2 against 88.7, MODEL_CARD.md)
+  c: 0.01
+  prior_utterances: 1      # a stream's functional statistics start from the training ones, as one utterance
 output: runs/aggregate

@@ -13,4 +13,5 @@ tasks: {arousal: 1.0, gender: 0.1, valence: 0.1, naturalness: 0.1}
 train: {epochs: 20, batch_size: 32, lr: 0.002, patience: 4, aux_decay: 0.5, ensemble: 3,
         file_ensemble: 3, seed: 0,
         threads: 1}
+anchor: {weight: 0.5, c: 0.01, prior_utterances: 1}
 output: runs/emovo
