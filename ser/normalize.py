@@ -58,7 +58,10 @@ def active_mask(x: np.ndarray) -> np.ndarray:
 
 def functionals(x: np.ndarray) -> np.ndarray:
     """One utterance's descriptors summarised over its active frames (all frames when
-    fewer than two are active): mean, std, 20th, 50th and 80th percentile, (5 D,)."""
+    fewer than two are active): mean, std, 20th, 50th and 80th percentile, (5 D,);
+    zeros for an utterance without frames."""
+    if len(x) == 0:
+        return np.zeros(5 * x.shape[1])
     a = x[active_mask(x)]
     if len(a) < 2:
         a = x

@@ -43,6 +43,7 @@ def test_functionals_summarise_the_active_frames():
     f = functionals(x)
     assert f.shape == (5 * D,) and np.isfinite(f).all()
     assert functionals(np.full((1, D), np.nan)).tolist() == [0.0] * (5 * D)  # no NaN out
+    assert functionals(np.zeros((0, D))).tolist() == [0.0] * (5 * D)
     for n in (2, 3, 50):  # its percentiles are numpy's (linear interpolation)
         a = x[:n]
         want = np.percentile(a, [20, 50, 80], axis=0).ravel()
