@@ -574,6 +574,10 @@ def run(config_path: str | Path | None, overrides: dict | None = None,
             print(f"ser-train: skipped {e}", file=sys.stderr)
     if not items:
         raise InputError(config_path or "config", "no readable labelled utterance")
+    if float(cfg["anchor"]["weight"]) > 0 and len({it.labels["arousal"] for it in items}) < 2:
+        # checked before training: the anchor is fitted after the networks, at export
+        raise InputError(config_path or "config", "the anchor (anchor.weight > 0) needs both "
+                         "arousal classes in the training data; set anchor.weight: 0")
     every = list(range(len(items)))
     prior = pool_prior(items, every)
     inputs = normalise_items(items, cfg, prior)

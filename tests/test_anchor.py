@@ -166,3 +166,25 @@ def test_the_config_bounds_the_anchor(tmp_path):
             load_config(cfg)
     cfg.write_text("anchor:\n  weight: 0.5\n")
     assert load_config(cfg)["anchor"]["weight"] == 0.5
+
+
+def test_training_with_one_arousal_class_and_an_anchor_stops_before_training(tmp_path,
+                                                                            monkeypatch):
+    pytest.importorskip("torch")
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_train import make_corpus
+
+    from ser import train
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    manifest = make_corpus(tmp_path / "data", speakers=2, per_class=2)
+    rows = [json.loads(line) for line in manifest.read_text().splitlines()]
+    manifest.write_text("".join(json.dumps(r) + "\n" for r in rows if r["arousal"] == "high"))
+    over = {"data": {"train": [str(manifest)]}, "anchor": {"weight": 0.5},
+            "output": str(tmp_path / "out"), "train": {"epochs": 1}}
+    with pytest.raises(InputError, match="both arousal classes"):
+        train.run(None, over, progress=False)
+    assert not (tmp_path / "out" / "metrics.jsonl").exists()  # nothing trained, nothing half-written
