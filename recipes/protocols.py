@@ -130,24 +130,22 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     p = np.mean([torch.softmax(train._logits(m.model, inputs, list(test_idx))["arousal"]
                                / m.temperature, 1)[:, 1].numpy()
                  for m in members if answer == "both" or m.context == "speaker"], axis=0)
-    runtime = train.runtime_of([m.model for m in members], prior, cfg,
-                               [m.temperature for m in members], [m.context for m in members],
-                               fitted)
     alone = p
     if fitted is not None:  # late fusion, as the runtime does where the speaker is known
-        xs = [items[i].x for i in test_idx]
-        stats = runtime.group_stats(xs, [items[i].group for i in test_idx])
-        w = runtime.anchor_weight
-        p = (1.0 - w) * p + w * fitted.p_high(xs, [s.functionals for s in stats])
+        w = float(cfg["anchor"]["weight"])
+        p = (1.0 - w) * p + w * fitted.p_high([items[i].x for i in test_idx],
+                                              _speaker_functional_stats(items, test_idx, fitted))
     if not stream_priors:
         return p
     test = [items[i] for i in test_idx]
-    out = {f"{pf:g}": stream_p_high(runtime, test, pf) for pf in stream_priors}
+    args = ([m.model for m in members], prior, cfg, [m.temperature for m in members],
+            [m.context for m in members])
+    out = {f"{pf:g}": stream_p_high(train.runtime_of(*args, fitted), test, pf)
+           for pf in stream_priors}
     if fitted is not None:
         out["batch-networks"] = alone
-        alone_rt = train.runtime_of([m.model for m in members], prior, cfg,
-                                    [m.temperature for m in members], [m.context for m in members])
-        out.update({f"{pf:g}-networks": stream_p_high(alone_rt, test, pf) for pf in stream_priors})
+        networks = train.runtime_of(*args)
+        out.update({f"{pf:g}-networks": stream_p_high(networks, test, pf) for pf in stream_priors})
     return p, out
 
 
@@ -195,6 +193,17 @@ def stream_p_high(runtime, test_items, prior_frames: float, seed: int = 0) -> np
     return runtime.p_high([it.x for it in test_items], stats)
 
 
+def _speaker_functional_stats(items, test_idx, fitted) -> list:
+    """Each test item's speaker functional statistics from all of its speaker's test
+    items, shrunk towards the anchor's training ones (``ArousalModel.group_stats``'s rule)."""
+    from ser.normalize import fit_functional_groups
+
+    groups = [items[i].group for i in test_idx]
+    table = fit_functional_groups([items[i].x for i in test_idx], groups, fitted.prior,
+                                  fitted.prior_utterances)
+    return [table[g] for g in groups]
+
+
 def _stream_functional_stats(xs, speakers: list[str], fitted) -> list:
     """Each utterance's speaker functional statistics as a stream has them: the
     utterances heard so far in :func:`stream_order` (itself included), shrunk towards
@@ -216,7 +225,6 @@ def svm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
     its utterances, or with ``cfg["svm_stream"]`` (pseudo-utterances of the training
     statistics) as its stream has them (:func:`_stream_functional_stats`)."""
     from ser import anchor
-    from ser.normalize import fit_functional_groups
 
     tr = [items[i] for i in train_idx if "#aug" not in items[i].group]
     stream = cfg.get("svm_stream")
@@ -226,9 +234,7 @@ def svm_fold(items, train_idx, test_idx, cfg) -> np.ndarray:
                         float(cfg.get("svm_c", cfg["anchor"]["c"])), prior_count)
     xs = [items[i].x for i in test_idx]
     if stream is None:
-        groups = [items[i].group for i in test_idx]
-        table = fit_functional_groups(xs, groups, fitted.prior, fitted.prior_utterances)
-        stats = [table[g] for g in groups]
+        stats = _speaker_functional_stats(items, test_idx, fitted)
     else:
         stats = _stream_functional_stats(xs, [items[i].speaker for i in test_idx], fitted)
     return fitted.p_high(xs, stats)
