@@ -15,7 +15,8 @@ The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
   differences between configurations; averaging members removes much of it),
   then ``train.file_ensemble`` file members that learn from every file
   normalised alone, for utterances whose speaker is unheard
-  (:mod:`ser.runtime`);
+  (:mod:`ser.runtime`); members train side by side in ``train.workers``
+  forked processes (``auto``: one per core), each the same as trained alone;
 - :func:`fit_anchor` fits the linear anchor (:mod:`ser.anchor`) on the clean
   training files when ``anchor.weight`` > 0, for late fusion where the speaker is
   known;
@@ -74,7 +75,7 @@ DEFAULTS: dict = {
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
-              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0},
+              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0, "workers": "auto"},
     "anchor": {"weight": 0.0, "c": 0.01, "prior_utterances": 1.0},
     "output": "runs/model",
 }
@@ -119,6 +120,10 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
         value = cfg["train"][key]
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise InputError(path or "config", f"train.{key} must be a whole number >= {low}")
+    workers = cfg["train"]["workers"]
+    if workers != "auto" and (isinstance(workers, bool) or not isinstance(workers, int)
+                              or workers < 1):
+        raise InputError(path or "config", "train.workers must be auto or a whole number >= 1")
     if "arousal" not in cfg["tasks"]:
         raise InputError(path or "config", "tasks must include arousal")
     for key, low, high in (("weight", 0.0, 1.0), ("c", 1e-9, None), ("prior_utterances", 0.0, None)):
@@ -499,7 +504,11 @@ def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int
 
     Then ``train.file_ensemble`` file members (seeds ``seed + j``): inputs normalised
     file by file (:func:`normalise_items` mode ``file``, which needs ``prior``),
-    validated on held-out files (:func:`file_split`)."""
+    validated on held-out files (:func:`file_split`).
+
+    Members are independent, so ``train.workers`` processes train them side by side
+    (:func:`member_workers`); each member depends only on its seed and data, so the
+    networks are the same as when trained one after another."""
     k_members = int(cfg["train"].get("ensemble", 1))
     n_file = int(cfg["train"].get("file_ensemble", 0))
     if k_members < 1:
@@ -510,23 +519,126 @@ def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int
     pool = [items[i] for i in pool_idx]
     fraction = float(cfg["data"]["val_fraction"])
     plan = [("speaker", k) for k in range(k_members)] + [("file", j) for j in range(n_file)]
-    members = []
+    jobs = []
     for n, (context, k) in enumerate(plan):
         sub = copy.deepcopy(cfg)
         sub["train"]["seed"] = int(cfg["train"]["seed"]) + k
         split = speaker_split if context == "speaker" else file_split
-        own = inputs if context == "speaker" else file_inputs
         tr, va = split(pool, fraction, sub["train"]["seed"])
-        tr = [pool_idx[i] for i in tr]
-        va = [pool_idx[i] for i in va]
         member_dir = None
         if out_dir is not None:
             member_dir = out_dir if len(plan) == 1 else out_dir / f"member{n}"
             member_dir.mkdir(parents=True, exist_ok=True)
-        model, temperature, history = fit(items, own, tr, va, sub, member_dir, progress, log,
-                                          member=n if len(plan) > 1 else None)
-        report = validation_report(model, own, items, va, temperature) if va else None
-        members.append(Member(model, temperature, history, tr, va, context, report))
+        jobs.append(_Job(n if len(plan) > 1 else None, context, sub,
+                         [pool_idx[i] for i in tr], [pool_idx[i] for i in va], member_dir))
+    shared = (items, {"speaker": inputs, "file": file_inputs})
+    workers = member_workers(cfg, len(jobs))
+    if workers == 1:
+        return [_train_member(shared, job, progress, log) for job in jobs]
+    return _train_side_by_side(shared, jobs, workers, progress, log)
+
+
+@dataclass
+class _Job:
+    """One member to train: its index in the log, inputs, seeded config and split."""
+
+    member: int | None
+    context: str
+    cfg: dict
+    train_idx: list[int]
+    val_idx: list[int]
+    out_dir: Path | None
+
+
+def _train_member(shared, job: _Job, progress, log) -> Member:
+    items, inputs = shared
+    own = inputs[job.context]
+    model, temperature, history = fit(items, own, job.train_idx, job.val_idx, job.cfg,
+                                      job.out_dir, progress, log, member=job.member)
+    report = validation_report(model, own, items, job.val_idx, temperature) if job.val_idx else None
+    return Member(model, temperature, history, job.train_idx, job.val_idx, job.context, report)
+
+
+def member_workers(cfg: dict, n_members: int) -> int:
+    """Processes that train members side by side: ``train.workers``, where ``auto`` is
+    one per CPU core this process may use (at most one per member). One, whatever
+    the config says, under torchrun (each rank already has its share) and where
+    processes cannot be forked (only Linux forks here: the workers inherit the
+    features instead of copying them)."""
+    want = cfg["train"].get("workers", "auto")
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1 or not sys.platform.startswith("linux"):
+        return 1
+    if want == "auto":
+        want = len(os.sched_getaffinity(0))
+    return max(1, min(int(want), n_members))
+
+
+_SHARED: dict = {}  # what forked workers inherit: the data, and the queue to the parent
+
+
+class _QueueLog:
+    """A worker's metrics log: each record line goes to the parent, which writes it."""
+
+    def __init__(self, queue):
+        self.queue = queue
+
+    def write(self, line: str) -> None:
+        self.queue.put(line)
+
+    def flush(self) -> None:
+        pass
+
+
+def _worker_member(job: _Job) -> Member:
+    torch.set_num_threads(int(job.cfg["train"]["threads"]))
+    return _train_member(_SHARED["data"], job, False, _QueueLog(_SHARED["queue"]))
+
+
+def _train_side_by_side(shared, jobs: list[_Job], workers: int, progress, log) -> list[Member]:
+    """Members in ``workers`` forked processes; the parent writes the log and the bar."""
+    import multiprocessing
+    import threading
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.SimpleQueue()  # put() writes at once: a member's records precede its result
+    _SHARED.update(data=shared, queue=queue)
+    try:
+        # the processes fork at the first submit, before this process starts any thread
+        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
+            # file members first: held-out files stop them later than held-out speakers
+            # stop speaker members, so the long jobs start first and the tail is short
+            order = sorted(range(len(jobs)), key=lambda n: jobs[n].context != "file")
+            futures = dict.fromkeys(order)
+            for n in order:
+                futures[n] = pool.submit(_worker_member, jobs[n])
+            bar = None
+            if progress:
+                from tqdm import tqdm
+
+                bar = tqdm(total=sum(int(j.cfg["train"]["epochs"]) for j in jobs),
+                           desc=f"epochs ({workers} members at a time)", unit="ep",
+                           file=sys.stderr, leave=False, mininterval=1.0)
+
+            def relay():
+                while (line := queue.get()) is not None:
+                    if log is not None:
+                        log.write(line)
+                        log.flush()
+                    if bar is not None:
+                        bar.update(1)
+
+            reader = threading.Thread(target=relay, daemon=True)
+            reader.start()
+            try:
+                members = [futures[n].result() for n in range(len(jobs))]
+            finally:
+                queue.put(None)
+                reader.join()
+                if bar is not None:
+                    bar.close()
+    finally:
+        _SHARED.clear()
     return members
 
 

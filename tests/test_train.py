@@ -265,3 +265,44 @@ def test_ensemble_sizes_are_checked(tmp_path):
         bad.write_text(text)
         with pytest.raises(InputError, match="whole number"):
             train.load_config(bad)
+
+
+def _by_member(path: Path):
+    return sorted(_records(path), key=lambda r: (r["member"], r["epoch"]))
+
+
+def test_members_trained_side_by_side_equal_those_trained_in_turn(tmp_path, corpus):
+    more = {"ensemble": 2, "file_ensemble": 1}
+    one = train.run(write_config(tmp_path, corpus, tmp_path / "w1", epochs=3),
+                    {"train": {**more, "workers": 1}}, progress=False)
+    two = train.run(write_config(tmp_path, corpus, tmp_path / "w2", epochs=3),
+                    {"train": {**more, "workers": 2}}, progress=True)
+    assert one["epochs"] == two["epochs"] == [3, 3, 3]
+    # the parent relays every worker's records into the one log
+    assert _by_member(tmp_path / "w1/metrics.jsonl") == _by_member(tmp_path / "w2/metrics.jsonl")
+    a, b = ArousalModel.load(tmp_path / "w1/model.npz"), ArousalModel.load(tmp_path / "w2/model.npz")
+    assert a.member_context == b.member_context == ("speaker", "speaker", "file")
+    assert a.config["temperature"] == b.config["temperature"]
+    for k in a.w:
+        assert np.array_equal(a.w[k], b.w[k]), k
+    for k in range(3):
+        assert (tmp_path / f"w2/member{k}/best.pt").exists()
+
+
+def test_worker_count(monkeypatch):
+    cfg = train.load_config(None)
+    assert cfg["train"]["workers"] == "auto"
+    monkeypatch.setattr(train.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    assert train.member_workers(cfg, 6) == 4
+    assert train.member_workers(cfg, 3) == 3  # at most one per member
+    assert train.member_workers(train.load_config(None, {"train": {"workers": 2}}), 6) == 2
+    monkeypatch.setenv("WORLD_SIZE", "2")  # under torchrun each rank trains every member
+    assert train.member_workers(cfg, 6) == 1
+
+
+def test_workers_are_checked(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    for text in ("train: {workers: 0}\n", "train: {workers: many}\n", "train: {workers: true}\n"):
+        bad.write_text(text)
+        with pytest.raises(InputError, match="train.workers"):
+            train.load_config(bad)

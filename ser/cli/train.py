@@ -4,7 +4,9 @@ Writes into the config's ``output`` folder: ``metrics.jsonl`` (one JSON
 object per epoch), ``best.pt`` / ``last.pt`` (state_dicts; reload with
 ``torch.load(..., weights_only=True)``; in ``member{k}/`` for an ensemble), ``model.npz`` (the exported model,
 see :mod:`ser.export`) and ``summary.json``. Runs as is on one process, or
-under ``torchrun --nproc_per_node N`` (DistributedDataParallel).
+under ``torchrun --nproc_per_node N`` (DistributedDataParallel). Ensemble
+members train side by side, one process per core (``train.workers``,
+``--workers``); they come out the same as trained one after another.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, help="override train.epochs")
     p.add_argument("--seed", type=int, help="override train.seed")
     p.add_argument("--ensemble", type=int, help="override train.ensemble (members)")
+    p.add_argument("--workers", type=int,
+                   help="override train.workers (processes training members side by side)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
@@ -36,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     overrides: dict = {}
     if args.output:
         overrides["output"] = args.output
-    for key in ("epochs", "seed", "ensemble"):
+    for key in ("epochs", "seed", "ensemble", "workers"):
         if getattr(args, key) is not None:
             overrides.setdefault("train", {})[key] = getattr(args, key)
     summary = train.run(args.config, overrides, progress=not args.quiet)
