@@ -179,6 +179,7 @@ class ArousalModel:
         # weights laid out once for the batched products of forward(): (K, in, out)
         self._t = {k: np.ascontiguousarray(np.swapaxes(v, 1, 2))
                    for k, v in self.w.items() if v.ndim == 3}
+        self._gates = [self._gate_layout(layer) for layer in range(self.layers)]
         norm = config.get("normalization", {})
         self.prior_frames = float(norm.get("prior_frames", 3000.0))
         self.mean_weight = float(norm.get("mean_weight", 1.0))
@@ -285,26 +286,37 @@ class ArousalModel:
 
     # -- forward -----------------------------------------------------------
 
+    def _gate_layout(self, layer: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One layer's (w_ih, w_hh, b), gates reordered from torch's i, f, g, o to
+        i, f, o, g and the sigmoid gates' columns halved, so that each step takes one
+        tanh for the three sigmoids (sigmoid(z) = (1 + tanh(z / 2)) / 2, as before;
+        halving is exact, and P(high) moves by rounding only, under 2e-7)."""
+        h = self.hidden
+        order = np.r_[0 : 2 * h, 3 * h : 4 * h, 2 * h : 3 * h]
+        scale = np.ones(4 * h, np.float32)
+        scale[: 3 * h] = 0.5
+        w_ih = self._t[f"lstm.{layer}.w_ih"][..., order] * scale  # (K, D, 4H)
+        w_hh = self._t[f"lstm.{layer}.w_hh"][..., order] * scale  # (K, H, 4H)
+        b = self.w[f"lstm.{layer}.b"][..., order] * scale  # (K, 4H)
+        return np.ascontiguousarray(w_ih), np.ascontiguousarray(w_hh), b
+
     def _lstm(self, x: np.ndarray) -> np.ndarray:
         """x (B, T, D) -> top-layer outputs (K, B, T, H), one row block per member."""
         b, t, _ = x.shape
         h_dim = self.hidden
         out = x[None]
-        for layer in range(self.layers):
-            w_ih_t = self._t[f"lstm.{layer}.w_ih"][:, None]  # (K,1,D,4H)
-            w_hh_t = self._t[f"lstm.{layer}.w_hh"]
-            pre = out @ w_ih_t + self.w[f"lstm.{layer}.b"][:, None, None]  # (K,B,T,4H)
+        for w_ih, w_hh, bias in self._gates:
+            pre = out @ w_ih[:, None] + bias[:, None, None]  # (K,B,T,4H): i f o halved, g
             h = np.zeros((self.members, b, h_dim), np.float32)
             c = np.zeros((self.members, b, h_dim), np.float32)
             seq = np.empty((self.members, b, t, h_dim), np.float32)
             for step in range(t):
-                g = pre[:, :, step] + h @ w_hh_t
-                i = _sigmoid(g[..., :h_dim])
-                f = _sigmoid(g[..., h_dim : 2 * h_dim])
-                cell = np.tanh(g[..., 2 * h_dim : 3 * h_dim])
-                o = _sigmoid(g[..., 3 * h_dim :])
-                c = f * c + i * cell
-                h = o * np.tanh(c)
+                g = pre[:, :, step] + h @ w_hh
+                s = np.tanh(g[..., : 3 * h_dim])
+                s *= 0.5
+                s += 0.5  # sigmoid of the input, forget and output gates
+                c = s[..., h_dim : 2 * h_dim] * c + s[..., :h_dim] * np.tanh(g[..., 3 * h_dim :])
+                h = s[..., 2 * h_dim :] * np.tanh(c)
                 seq[:, :, step] = h
             out = seq
         return out
