@@ -52,6 +52,11 @@ is above 0 (the shipped recipe), the LSTM's predictions are already fused with t
 anchor, as the runtime does: ``--set anchor.weight=0`` gives the networks alone. Each LSTM fold draws
 its early-stopping split from its own training speakers only.
 
+Folds run side by side in ``train.workers`` forked processes (default ``auto``: one
+per core; ``--set train.workers=1`` runs them in turn): every fold depends only on
+its seed and data, so the results are the same either way, and each fold's line is
+printed as it ends.
+
 Test-time normalisation is per speaker (unsupervised, labels never read),
 the ``--adapt speaker`` of ``ser-eval``. There the speaker members answer, so
 ``loso``, ``loco`` and ``aggregate`` train no file members
@@ -247,25 +252,38 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
     """folds: list of (train_idx, test_idx); returns aggregated report over all test items
     (with ``stream_priors``, LSTM only: ``rep["stream"][label]`` reports too, labels of
     :func:`lstm_fold`)."""
-    y_all, p_all, g_all, uid_all, spk_all = [], [], [], [], []
-    ps_all: dict = {}
-    started = time.perf_counter()
-    for n, (tr, te) in enumerate(folds, 1):
+    from ser import parallel
+
+    def one(n: int, send):
+        tr, te = folds[n]
         t0 = time.perf_counter()
+        ps: dict = {}
         if model_name == "svm":
-            tr = [i for i in tr if "#aug" not in items[i].group]
-            p = svm_fold(items, tr, te, cfg)
+            p = svm_fold(items, [i for i in tr if "#aug" not in items[i].group], te, cfg)
         else:
             p = lstm_fold(items, tr, te, cfg, stream_priors, answer)
             if stream_priors:
                 p, ps = p
-                for key, v in ps.items():
-                    ps_all.setdefault(key, []).extend(v)
-        y = [items[i].labels["arousal"] for i in te]
+        return p, ps, time.perf_counter() - t0
+
+    def done(n: int, result) -> None:
+        p, _, seconds = result
+        y = [items[i].labels["arousal"] for i in folds[n][1]]
         fold_ua = ev.scores(y, (np.asarray(p) >= 0.5).astype(int))["ua"]
-        print(f"  {label} fold {n}/{len(folds)}: test {len(te)} UA {100 * fold_ua:.1f} "
-              f"({time.perf_counter() - t0:.0f}s)", file=sys.stderr, flush=True)
-        y_all += y
+        print(f"  {label} fold {n + 1}/{len(folds)}: test {len(y)} UA {100 * fold_ua:.1f} "
+              f"({seconds:.0f}s)", file=sys.stderr, flush=True)
+
+    started = time.perf_counter()
+    # folds are independent: side by side in train.workers processes (ser.parallel),
+    # each the same as run in turn
+    n_workers = parallel.workers(cfg["train"].get("workers", "auto"), len(folds))
+    results = parallel.fork_map(one, len(folds), n_workers, on_result=done)
+    y_all, p_all, g_all, uid_all, spk_all = [], [], [], [], []
+    ps_all: dict = {}
+    for (_, te), (p, ps, _) in zip(folds, results, strict=True):
+        for key, v in ps.items():
+            ps_all.setdefault(key, []).extend(v)
+        y_all += [items[i].labels["arousal"] for i in te]
         p_all += list(p)
         g_all += [items[i].corpus for i in te]
         uid_all += [items[i].uid for i in te]

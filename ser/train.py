@@ -16,7 +16,8 @@ The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
   then ``train.file_ensemble`` file members that learn from every file
   normalised alone, for utterances whose speaker is unheard
   (:mod:`ser.runtime`); members train side by side in ``train.workers``
-  forked processes (``auto``: one per core), each the same as trained alone;
+  forked processes (``auto``: one per core; :mod:`ser.parallel`), each the same
+  as trained alone;
 - :func:`fit_anchor` fits the linear anchor (:mod:`ser.anchor`) on the clean
   training files when ``anchor.weight`` > 0, for late fusion where the speaker is
   known;
@@ -49,7 +50,7 @@ import numpy as np
 import torch
 import yaml
 
-from ser import anchor
+from ser import anchor, parallel
 from ser import evaluate as ev
 from ser import features as feat
 from ser import manifest as mf
@@ -507,8 +508,8 @@ def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int
     validated on held-out files (:func:`file_split`).
 
     Members are independent, so ``train.workers`` processes train them side by side
-    (:func:`member_workers`); each member depends only on its seed and data, so the
-    networks are the same as when trained one after another."""
+    (:func:`ser.parallel.fork_map`); each member depends only on its seed and data,
+    so the networks are the same as when trained one after another."""
     k_members = int(cfg["train"].get("ensemble", 1))
     n_file = int(cfg["train"].get("file_ensemble", 0))
     if k_members < 1:
@@ -531,11 +532,44 @@ def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int
             member_dir.mkdir(parents=True, exist_ok=True)
         jobs.append(_Job(n if len(plan) > 1 else None, context, sub,
                          [pool_idx[i] for i in tr], [pool_idx[i] for i in va], member_dir))
-    shared = (items, {"speaker": inputs, "file": file_inputs})
-    workers = member_workers(cfg, len(jobs))
-    if workers == 1:
-        return [_train_member(shared, job, progress, log) for job in jobs]
-    return _train_side_by_side(shared, jobs, workers, progress, log)
+    own = {"speaker": inputs, "file": file_inputs}
+    n_workers = parallel.workers(cfg["train"].get("workers", "auto"), len(jobs))
+    bar = None
+    if progress and n_workers > 1:  # one bar for all; in turn, each member has its own
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(int(j.cfg["train"]["epochs"]) for j in jobs), unit="ep",
+                   desc=f"epochs ({n_workers} members at a time)", file=sys.stderr,
+                   leave=False, mininterval=1.0)
+
+    def member(n: int, send) -> Member:
+        job = jobs[n]
+        torch.set_num_threads(int(job.cfg["train"]["threads"]))
+        model, temperature, history = fit(
+            items, own[job.context], job.train_idx, job.val_idx, job.cfg, job.out_dir,
+            progress and n_workers == 1, _Relay(send) if n_workers > 1 else log,
+            member=job.member)
+        report = validation_report(model, own[job.context], items, job.val_idx,
+                                   temperature) if job.val_idx else None
+        return Member(model, temperature, history, job.train_idx, job.val_idx, job.context,
+                      report)
+
+    def record(line: str) -> None:
+        if log is not None:
+            log.write(line)
+            log.flush()
+        if bar is not None:
+            bar.update(1)
+
+    order = None
+    if n_workers > 1:  # file members first: held-out files stop them later than held-out
+        # speakers stop speaker members, so the long jobs start first and the tail is short
+        order = sorted(range(len(jobs)), key=lambda n: jobs[n].context != "file")
+    try:
+        return parallel.fork_map(member, len(jobs), n_workers, on_message=record, order=order)
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 @dataclass
@@ -550,96 +584,14 @@ class _Job:
     out_dir: Path | None
 
 
-def _train_member(shared, job: _Job, progress, log) -> Member:
-    items, inputs = shared
-    own = inputs[job.context]
-    model, temperature, history = fit(items, own, job.train_idx, job.val_idx, job.cfg,
-                                      job.out_dir, progress, log, member=job.member)
-    report = validation_report(model, own, items, job.val_idx, temperature) if job.val_idx else None
-    return Member(model, temperature, history, job.train_idx, job.val_idx, job.context, report)
-
-
-def member_workers(cfg: dict, n_members: int) -> int:
-    """Processes that train members side by side: ``train.workers``, where ``auto`` is
-    one per CPU core this process may use (at most one per member). One, whatever
-    the config says, under torchrun (each rank already has its share) and where
-    processes cannot be forked (only Linux forks here: the workers inherit the
-    features instead of copying them)."""
-    want = cfg["train"].get("workers", "auto")
-    if int(os.environ.get("WORLD_SIZE", "1")) > 1 or not sys.platform.startswith("linux"):
-        return 1
-    if want == "auto":
-        want = len(os.sched_getaffinity(0))
-    return max(1, min(int(want), n_members))
-
-
-_SHARED: dict = {}  # what forked workers inherit: the data, and the queue to the parent
-
-
-class _QueueLog:
+class _Relay:
     """A worker's metrics log: each record line goes to the parent, which writes it."""
 
-    def __init__(self, queue):
-        self.queue = queue
-
-    def write(self, line: str) -> None:
-        self.queue.put(line)
+    def __init__(self, send):
+        self.write = send
 
     def flush(self) -> None:
         pass
-
-
-def _worker_member(job: _Job) -> Member:
-    torch.set_num_threads(int(job.cfg["train"]["threads"]))
-    return _train_member(_SHARED["data"], job, False, _QueueLog(_SHARED["queue"]))
-
-
-def _train_side_by_side(shared, jobs: list[_Job], workers: int, progress, log) -> list[Member]:
-    """Members in ``workers`` forked processes; the parent writes the log and the bar."""
-    import multiprocessing
-    import threading
-    from concurrent.futures import ProcessPoolExecutor
-
-    ctx = multiprocessing.get_context("fork")
-    queue = ctx.SimpleQueue()  # put() writes at once: a member's records precede its result
-    _SHARED.update(data=shared, queue=queue)
-    try:
-        # the processes fork at the first submit, before this process starts any thread
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            # file members first: held-out files stop them later than held-out speakers
-            # stop speaker members, so the long jobs start first and the tail is short
-            order = sorted(range(len(jobs)), key=lambda n: jobs[n].context != "file")
-            futures = dict.fromkeys(order)
-            for n in order:
-                futures[n] = pool.submit(_worker_member, jobs[n])
-            bar = None
-            if progress:
-                from tqdm import tqdm
-
-                bar = tqdm(total=sum(int(j.cfg["train"]["epochs"]) for j in jobs),
-                           desc=f"epochs ({workers} members at a time)", unit="ep",
-                           file=sys.stderr, leave=False, mininterval=1.0)
-
-            def relay():
-                while (line := queue.get()) is not None:
-                    if log is not None:
-                        log.write(line)
-                        log.flush()
-                    if bar is not None:
-                        bar.update(1)
-
-            reader = threading.Thread(target=relay, daemon=True)
-            reader.start()
-            try:
-                members = [futures[n].result() for n in range(len(jobs))]
-            finally:
-                queue.put(None)
-                reader.join()
-                if bar is not None:
-                    bar.close()
-    finally:
-        _SHARED.clear()
-    return members
 
 
 def pool_prior(items: list[Item], idx) -> Stats:

@@ -235,3 +235,28 @@ def test_stream_folds_with_an_anchor_keep_the_networks_alone_beside(tmp_path, mo
     assert not np.allclose(streams["300"], streams["300-networks"])
     rep = protocols._run_folds(items, [(rest, test)], "lstm", cfg, "t", (300.0,))
     assert sorted(rep["stream"]) == ["300", "300-networks", "batch-networks"]
+
+
+def test_folds_side_by_side_equal_folds_in_turn(tmp_path, monkeypatch, capsys):
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from test_train import make_corpus
+
+    from ser import train
+
+    monkeypatch.setenv("SER_CACHE", str(tmp_path / "cache"))
+    manifest = make_corpus(tmp_path / "data", speakers=4, per_class=3)
+    over = {"train": {"epochs": 2, "batch_size": 8}, "data": {"val_fraction": 0.34}}
+    items, _ = train.load_items(train.read_manifests([manifest]), train.load_config(None, over),
+                                copies=0)
+    runs = {}
+    for workers in (1, 2):
+        cfg = train.load_config(None, {**over, "train": {**over["train"], "workers": workers}})
+        runs[workers] = protocols.loso(items, "toy", "lstm", cfg, 0)
+    assert runs[1]["folds"] == runs[2]["folds"] == 4
+    assert runs[1]["predictions"] == runs[2]["predictions"]  # same items, order, P(high)
+    assert runs[1]["ua"] == runs[2]["ua"]
+    printed = capsys.readouterr().err
+    for n in range(1, 5):  # every fold is reported as it ends, in either form
+        assert printed.count(f"loso toy fold {n}/4:") == 2

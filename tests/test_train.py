@@ -290,14 +290,15 @@ def test_members_trained_side_by_side_equal_those_trained_in_turn(tmp_path, corp
 
 
 def test_worker_count(monkeypatch):
-    cfg = train.load_config(None)
-    assert cfg["train"]["workers"] == "auto"
-    monkeypatch.setattr(train.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
-    assert train.member_workers(cfg, 6) == 4
-    assert train.member_workers(cfg, 3) == 3  # at most one per member
-    assert train.member_workers(train.load_config(None, {"train": {"workers": 2}}), 6) == 2
+    from ser import parallel
+
+    assert train.load_config(None)["train"]["workers"] == "auto"
+    monkeypatch.setattr(parallel.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})
+    assert parallel.workers("auto", 6) == 4
+    assert parallel.workers("auto", 3) == 3  # at most one per job
+    assert parallel.workers(2, 6) == 2
     monkeypatch.setenv("WORLD_SIZE", "2")  # under torchrun each rank trains every member
-    assert train.member_workers(cfg, 6) == 1
+    assert parallel.workers("auto", 6) == 1
 
 
 def test_workers_are_checked(tmp_path):
