@@ -52,8 +52,9 @@ is above 0 (the shipped recipe), the LSTM's predictions are already fused with t
 anchor, as the runtime does: ``--set anchor.weight=0`` gives the networks alone. Each LSTM fold draws
 its early-stopping split from its own training speakers only.
 
-Folds run side by side in ``train.workers`` forked processes (default ``auto``: one
-per core; ``--set train.workers=1`` runs them in turn): every fold depends only on
+Folds run side by side in ``train.workers`` forked processes of one thread each
+(default ``auto``: one per core; ``--set train.workers=1``, or ``train.threads``
+above 1, runs them in turn): every fold depends only on
 its seed and data, so the results are the same either way, and each fold's line is
 printed as it ends.
 
@@ -276,7 +277,8 @@ def _run_folds(items, folds, model_name, cfg, label, stream_priors=(), answer="s
     started = time.perf_counter()
     # folds are independent: side by side in train.workers processes (ser.parallel),
     # each the same as run in turn
-    n_workers = parallel.workers(cfg["train"].get("workers", "auto"), len(folds))
+    n_workers = parallel.workers(cfg["train"].get("workers", "auto"), len(folds),
+                                 int(cfg["train"].get("threads", 1)))
     results = parallel.fork_map(one, len(folds), n_workers, on_result=done)
     y_all, p_all, g_all, uid_all, spk_all = [], [], [], [], []
     ps_all: dict = {}

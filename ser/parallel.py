@@ -22,11 +22,13 @@ from collections.abc import Callable, Sequence
 _SHARED: dict = {}  # what the forked workers inherit: the job function and the message queue
 
 
-def workers(requested: int | str, n_jobs: int) -> int:
+def workers(requested: int | str, n_jobs: int, threads: int = 1) -> int:
     """Processes for ``n_jobs`` jobs: ``requested`` (a whole number, or ``"auto"``: one
     per CPU core this process may use), at most one per job; 1 where forking is not
-    used (not Linux, under torchrun, or inside a worker already)."""
-    if _SHARED.get("inside") or int(os.environ.get("WORLD_SIZE", "1")) > 1 \
+    used (not Linux, under torchrun, or inside a worker already) and where each job
+    wants several ``threads``: a forked child that starts an OpenMP team of its own
+    after the parent has used one hangs (GNU OpenMP), so workers run one thread each."""
+    if threads > 1 or _SHARED.get("inside") or int(os.environ.get("WORLD_SIZE", "1")) > 1 \
             or not sys.platform.startswith("linux"):
         return 1
     if requested == "auto":

@@ -16,8 +16,8 @@ The pieces, each reusable by the protocol runners in ``recipes/protocols.py``:
   then ``train.file_ensemble`` file members that learn from every file
   normalised alone, for utterances whose speaker is unheard
   (:mod:`ser.runtime`); members train side by side in ``train.workers``
-  forked processes (``auto``: one per core; :mod:`ser.parallel`), each the same
-  as trained alone;
+  forked processes of one thread each (``auto``: one per core, where
+  ``train.threads`` is 1; :mod:`ser.parallel`), each the same as trained alone;
 - :func:`fit_anchor` fits the linear anchor (:mod:`ser.anchor`) on the clean
   training files when ``anchor.weight`` > 0, for late fusion where the speaker is
   known;
@@ -125,6 +125,9 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
     if workers != "auto" and (isinstance(workers, bool) or not isinstance(workers, int)
                               or workers < 1):
         raise InputError(path or "config", "train.workers must be auto or a whole number >= 1")
+    if workers != "auto" and workers > 1 and int(cfg["train"]["threads"]) > 1:
+        raise InputError(path or "config", "train.workers above 1 needs train.threads: 1 "
+                         "(each worker runs one thread)")
     if "arousal" not in cfg["tasks"]:
         raise InputError(path or "config", "tasks must include arousal")
     for key, low, high in (("weight", 0.0, 1.0), ("c", 1e-9, None), ("prior_utterances", 0.0, None)):
@@ -533,7 +536,7 @@ def fit_ensemble(items: list[Item], inputs: list[np.ndarray], pool_idx: list[int
         jobs.append(_Job(n if len(plan) > 1 else None, context, sub,
                          [pool_idx[i] for i in tr], [pool_idx[i] for i in va], member_dir))
     own = {"speaker": inputs, "file": file_inputs}
-    n_workers = parallel.workers(cfg["train"].get("workers", "auto"), len(jobs))
+    n_workers = parallel.workers(cfg["train"]["workers"], len(jobs), int(cfg["train"]["threads"]))
     bar = None
     if progress and n_workers > 1:  # one bar for all; in turn, each member has its own
         from tqdm import tqdm

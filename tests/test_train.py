@@ -297,13 +297,15 @@ def test_worker_count(monkeypatch):
     assert parallel.workers("auto", 6) == 4
     assert parallel.workers("auto", 3) == 3  # at most one per job
     assert parallel.workers(2, 6) == 2
+    assert parallel.workers("auto", 6, threads=2) == 1  # several threads each: in turn
     monkeypatch.setenv("WORLD_SIZE", "2")  # under torchrun each rank trains every member
     assert parallel.workers("auto", 6) == 1
 
 
 def test_workers_are_checked(tmp_path):
     bad = tmp_path / "bad.yaml"
-    for text in ("train: {workers: 0}\n", "train: {workers: many}\n", "train: {workers: true}\n"):
+    for text in ("train: {workers: 0}\n", "train: {workers: many}\n", "train: {workers: true}\n",
+                 "train: {workers: 2, threads: 2}\n"):
         bad.write_text(text)
         with pytest.raises(InputError, match="train.workers"):
             train.load_config(bad)
