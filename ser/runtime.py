@@ -178,7 +178,7 @@ class ArousalModel:
         self.classes = tuple(self.heads["arousal"])
         # weights laid out once for the batched products of forward(): (K, in, out)
         self._t = {k: np.ascontiguousarray(np.swapaxes(v, 1, 2))
-                   for k, v in self.w.items() if v.ndim == 3}
+                   for k, v in self.w.items() if v.ndim == 3 and not k.startswith("lstm.")}
         self._gates = [self._gate_layout(layer) for layer in range(self.layers)]
         norm = config.get("normalization", {})
         self.prior_frames = float(norm.get("prior_frames", 3000.0))
@@ -295,8 +295,8 @@ class ArousalModel:
         order = np.r_[0 : 2 * h, 3 * h : 4 * h, 2 * h : 3 * h]
         scale = np.ones(4 * h, np.float32)
         scale[: 3 * h] = 0.5
-        w_ih = self._t[f"lstm.{layer}.w_ih"][..., order] * scale  # (K, D, 4H)
-        w_hh = self._t[f"lstm.{layer}.w_hh"][..., order] * scale  # (K, H, 4H)
+        w_ih = np.swapaxes(self.w[f"lstm.{layer}.w_ih"], 1, 2)[..., order] * scale  # (K, D, 4H)
+        w_hh = np.swapaxes(self.w[f"lstm.{layer}.w_hh"], 1, 2)[..., order] * scale  # (K, H, 4H)
         b = self.w[f"lstm.{layer}.b"][..., order] * scale  # (K, 4H)
         return np.ascontiguousarray(w_ih), np.ascontiguousarray(w_hh), b
 
