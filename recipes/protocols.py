@@ -146,8 +146,8 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
     test = [items[i] for i in test_idx]
     args = ([m.model for m in members], prior, cfg, [m.temperature for m in members],
             [m.context for m in members])
-    out = {f"{pf:g}": stream_p_high(train.runtime_of(*args, fitted), test, pf)
-           for pf in stream_priors}
+    runtime = train.runtime_of(*args, fitted)
+    out = {f"{pf:g}": stream_p_high(runtime, test, pf) for pf in stream_priors}
     if fitted is not None:
         out["batch-networks"] = alone
         networks = train.runtime_of(*args)
