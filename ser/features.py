@@ -103,13 +103,19 @@ def _dct_matrix(n_out: int, n_in: int) -> np.ndarray:
     return np.sqrt(2.0 / n_in) * np.cos(np.pi * k * (2 * n + 1) / (2 * n_in))
 
 
-def _frames(y: np.ndarray, frame_length: int, hop: int, n_frames: int) -> np.ndarray:
-    """Centred frames (zero-padded ends) as a strided view, shape (n_frames, frame_length)."""
+def _padded(y: np.ndarray, frame_length: int, hop: int, n_frames: int) -> np.ndarray:
+    """``y`` zero-padded so that frame ``i`` starts at sample ``i * hop`` and is centred."""
     pad = frame_length // 2
     need = (n_frames - 1) * hop + frame_length
     padded = np.zeros(need, dtype=np.float32)
     take = min(len(y), need - pad)
     padded[pad : pad + take] = y[:take]
+    return padded
+
+
+def _frames(y: np.ndarray, frame_length: int, hop: int, n_frames: int) -> np.ndarray:
+    """Centred frames (zero-padded ends) as a strided view, shape (n_frames, frame_length)."""
+    padded = _padded(y, frame_length, hop, n_frames)
     return np.lib.stride_tricks.sliding_window_view(padded, frame_length)[::hop][:n_frames]
 
 
@@ -118,6 +124,8 @@ _WINDOW = np.hanning(FRAME_LENGTH + 2)[1:-1].astype(np.float32)
 _MEL = _mel_filterbank(N_MELS, N_FFT, SR).astype(np.float32)
 _DCT = _dct_matrix(N_MFCC, N_MELS).astype(np.float32)
 _PITCH_WINDOW = np.hanning(PITCH_FRAME_LENGTH + 2)[1:-1].astype(np.float32)
+_WINDOW_64 = _WINDOW.astype(np.float64)
+_PITCH_WINDOW_64 = _PITCH_WINDOW.astype(np.float64)
 _LAG_MIN = int(np.floor(PITCH_SR / F0_MAX))
 _LAG_MAX = int(np.ceil(PITCH_SR / F0_MIN))
 
@@ -133,15 +141,15 @@ _HALFBAND = _halfband()
 
 
 def _decimate2(y: np.ndarray) -> np.ndarray:
-    """Low-pass and keep every other sample, computing only the kept outputs."""
+    """Low-pass and keep every other sample, computing only the kept outputs: the
+    even and odd taps run over the even and odd samples (polyphase)."""
     taps = len(_HALFBAND)
     half = taps // 2
     padded = np.concatenate([np.zeros(half, np.float32), y, np.zeros(half + 1, np.float32)])
     n_out = (len(y) + 1) // 2
-    out = np.zeros(n_out, dtype=np.float32)
-    for k in range(taps):
-        out += _HALFBAND[k] * padded[k : k + 2 * n_out : 2]
-    return out
+    even = np.correlate(padded[0::2], _HALFBAND[0::2], "valid")[:n_out]
+    odd = np.correlate(padded[1::2], _HALFBAND[1::2], "valid")[:n_out]
+    return even + odd
 
 
 def _window_autocorrelation() -> np.ndarray:
@@ -153,8 +161,18 @@ def _window_autocorrelation() -> np.ndarray:
 _WINDOW_AC = _window_autocorrelation()
 
 
-def _band(lo: float, hi: float) -> np.ndarray:
-    return (_FREQS >= lo) & (_FREQS < hi)
+def _power_spectrum(frames: np.ndarray, window: np.ndarray, n_fft: int) -> np.ndarray:
+    """|rfft|^2 of each windowed row, in float64: numpy's float64 transform is
+    2-3x faster than its float32 one, and a float64 window makes the product
+    float64 in the same pass instead of a separate conversion."""
+    spec = np.fft.rfft(frames * window, n_fft, axis=1)
+    return spec.real**2 + spec.imag**2
+
+
+def _band(lo: float, hi: float) -> slice:
+    """The FFT bins in [lo, hi) Hz, as a slice (a view, not a gathered copy)."""
+    inside = np.flatnonzero((_FREQS >= lo) & (_FREQS < hi))
+    return slice(int(inside[0]), int(inside[-1]) + 1)
 
 
 _B_0_500 = _band(0.0, 500.0)
@@ -165,21 +183,29 @@ _B_HAM_LO = _band(0.0, 2000.0)
 _B_HAM_HI = _band(2000.0, 5000.0)
 
 
-def _slope(db: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Least-squares slope of the dB spectrum over the masked bins, in dB/kHz."""
-    f = _FREQS[mask] / 1000.0
+def _slope_weights(band: slice) -> np.ndarray:
+    f = _FREQS[band] / 1000.0
     fc = f - f.mean()
-    return (db[:, mask] - db[:, mask].mean(axis=1, keepdims=True)) @ fc / np.sum(fc * fc)
+    return fc / np.sum(fc * fc)
 
 
-def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """F0 (Hz, 0 where unvoiced), voicing strength in [0, 1] and the magnitude
-    spectrum of the 8 kHz pitch frames (for the harmonic descriptors) per frame."""
-    y8 = _decimate2(y)
-    frames = _frames(y8, PITCH_FRAME_LENGTH, PITCH_HOP, n_frames)
+_SLOPE_0_500 = _slope_weights(_B_0_500)
+_SLOPE_500_1500 = _slope_weights(_B_500_1500)
+
+
+def _slope(db: np.ndarray, band: slice, weights: np.ndarray) -> np.ndarray:
+    """Least-squares slope of the dB spectrum over the band's bins, in dB/kHz."""
+    part = db[:, band]
+    return (part - part.mean(axis=1, keepdims=True)) @ weights
+
+
+def _pitch(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """F0 (Hz, 0 where unvoiced), voicing strength in [0, 1] and the power
+    spectrum (for the harmonic descriptors) of each 8 kHz pitch frame."""
+    n_frames = len(frames)
     frames = frames - frames.mean(axis=1, keepdims=True)
-    spec = np.fft.rfft(frames * _PITCH_WINDOW, PITCH_N_FFT, axis=1)
-    ac = np.fft.irfft(spec.real**2 + spec.imag**2, PITCH_N_FFT, axis=1)[:, : _LAG_MAX + 2]
+    power = _power_spectrum(frames, _PITCH_WINDOW_64, PITCH_N_FFT)
+    ac = np.fft.irfft(power, PITCH_N_FFT, axis=1)[:, : _LAG_MAX + 2].astype(np.float32)
     energy = ac[:, :1]
     nac = ac / np.maximum(energy, _EPS) / _WINDOW_AC
     search = nac[:, _LAG_MIN : _LAG_MAX + 1]
@@ -203,31 +229,30 @@ def _pitch(y: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.nda
     voiced = (voicing >= VOICING_THRESHOLD) & has_peak & ~silent
     voicing = np.where(silent, 0.0, voicing)
     f0 = np.where(voiced, PITCH_SR / lag, 0.0)
-    return f0.astype(np.float32), voicing.astype(np.float32), np.abs(spec)
+    return f0.astype(np.float32), voicing.astype(np.float32), power
 
 
 _PITCH_BIN_HZ = PITCH_SR / PITCH_N_FFT
 
 
-def _harmonic_level(mag: np.ndarray, f0: np.ndarray, k: int) -> np.ndarray:
-    """dB of the k-th harmonic: the strongest bin within one bin of k * F0 (only the
-    picked bins go through the logarithm, not the whole spectrum)."""
+def _harmonic_level(power: np.ndarray, rows: np.ndarray, f0: np.ndarray, k: int) -> np.ndarray:
+    """dB of the k-th harmonic in the given rows: the strongest bin within one bin
+    of k * F0 (only that bin's power goes through the root and the logarithm)."""
     centre = np.round(k * f0 / _PITCH_BIN_HZ).astype(int)
-    rows = np.arange(len(mag))
-    best = np.full(len(mag), -np.inf, dtype=np.float32)
-    for d in (-1, 0, 1):
-        picked = mag[rows, np.clip(centre + d, 0, mag.shape[1] - 1)]
-        best = np.maximum(best, (20.0 * np.log10(picked + 1e-8)).astype(np.float32))
-    return best
+    bins = np.clip(centre[:, None] + np.arange(-1, 2), 0, power.shape[1] - 1)
+    peak = power[rows[:, None], bins].max(axis=1)
+    return (20.0 * np.log10(np.sqrt(peak) + 1e-8)).astype(np.float32)
 
 
-def _h1_h2(mag: np.ndarray, f0: np.ndarray) -> np.ndarray:
-    """H1-H2 in dB where ``f0`` > 0, else 0."""
-    voiced = f0 > 0
-    if not voiced.any():
-        return np.zeros(len(f0), dtype=np.float32)
-    h1_h2 = _harmonic_level(mag, f0, 1) - _harmonic_level(mag, f0, 2)
-    return np.where(voiced, h1_h2, 0.0).astype(np.float32)
+def _h1_h2(power: np.ndarray, f0: np.ndarray) -> np.ndarray:
+    """H1-H2 in dB where ``f0`` > 0, else 0; ``power`` is the pitch tracker's spectrum."""
+    out = np.zeros(len(f0), dtype=np.float32)
+    rows = np.flatnonzero(f0 > 0)
+    if len(rows):
+        out[rows] = _harmonic_level(power, rows, f0[rows], 1) - _harmonic_level(
+            power, rows, f0[rows], 2
+        )
+    return out
 
 
 def _interpolate_unvoiced(semitones: np.ndarray, voiced: np.ndarray) -> np.ndarray:
@@ -247,9 +272,52 @@ def deltas(x: np.ndarray, width: int = 2) -> np.ndarray:
     return out / (2.0 * sum(k * k for k in range(1, width + 1)))
 
 
+def _zero_crossing_rate(y: np.ndarray, n_frames: int) -> np.ndarray:
+    """Share of sign changes between neighbouring samples of each centred frame:
+    the changes are found once over the signal and counted per frame by bisection."""
+    signs = np.signbit(_padded(y, FRAME_LENGTH, HOP_LENGTH, n_frames))
+    changes = np.flatnonzero(signs[1:] != signs[:-1])
+    start = np.arange(n_frames) * HOP_LENGTH
+    counts = np.searchsorted(changes, start + FRAME_LENGTH - 1) - np.searchsorted(changes, start)
+    return counts / (FRAME_LENGTH - 1)
+
+
 def n_frames_for(n_samples: int) -> int:
     """Frames :func:`extract` returns for ``n_samples`` samples (at least one)."""
     return 1 + max(0, int(n_samples)) // HOP_LENGTH
+
+
+_COLUMN = {name: i for i, name in enumerate(BASE_NAMES)}
+_MFCC_COLUMNS = slice(_COLUMN["mfcc1"], _COLUMN[f"mfcc{N_MFCC}"] + 1)
+
+
+def _spectral(frames: np.ndarray, out: np.ndarray) -> None:
+    """Writes the descriptors of the 16 kHz spectrum into ``out`` (the base matrix)."""
+    power = _power_spectrum(frames, _WINDOW_64, N_FFT).astype(np.float32)
+    mag = np.sqrt(power)
+    total = power.sum(axis=1) + _EPS
+    out[:, _COLUMN["log_energy"]] = 10.0 * np.log10(total)
+    mel = power @ _MEL.T + _EPS
+    log_mel = np.log(mel)
+    out[:, _COLUMN["loudness"]] = np.exp(0.3 * log_mel).sum(axis=1)
+    out[:, _MFCC_COLUMNS] = log_mel @ _DCT
+    mag_sum = mag.sum(axis=1) + _EPS
+    out[:, _COLUMN["centroid"]] = (mag @ _FREQS) / mag_sum / 1000.0
+    cumulative = np.cumsum(power, axis=1)
+    rolloff = np.argmax(cumulative >= 0.85 * cumulative[:, -1:], axis=1)
+    out[:, _COLUMN["rolloff85"]] = _FREQS[rolloff] / 1000.0
+    log_power = np.log(power + _EPS)
+    out[:, _COLUMN["flatness"]] = np.exp(log_power.mean(axis=1)) / (power.mean(axis=1) + _EPS)
+    db = log_power * np.float32(10.0 / np.log(10.0))
+    out[:, _COLUMN["slope_0_500"]] = _slope(db, _B_0_500, _SLOPE_0_500)
+    out[:, _COLUMN["slope_500_1500"]] = _slope(db, _B_500_1500, _SLOPE_500_1500)
+    out[:, _COLUMN["alpha_ratio"]] = 10.0 * np.log10(
+        (power[:, _B_ALPHA_LO].sum(axis=1) + _EPS) / (power[:, _B_ALPHA_HI].sum(axis=1) + _EPS)
+    )
+    out[:, _COLUMN["hammarberg"]] = db[:, _B_HAM_LO].max(axis=1) - db[:, _B_HAM_HI].max(axis=1)
+    norm_mag = mag / mag_sum[:, None]
+    out[0, _COLUMN["flux"]] = 0.0
+    out[1:, _COLUMN["flux"]] = np.sqrt(np.sum(np.diff(norm_mag, axis=0) ** 2, axis=1))
 
 
 def extract(y: np.ndarray, sr: int = SR) -> np.ndarray:
@@ -266,49 +334,21 @@ def extract(y: np.ndarray, sr: int = SR) -> np.ndarray:
     if not np.all(np.isfinite(y)):
         y = np.nan_to_num(y, nan=0.0, posinf=0.0, neginf=0.0)
     n = n_frames_for(len(y))
-
     frames = _frames(y, FRAME_LENGTH, HOP_LENGTH, n)
-    spec = np.fft.rfft(frames * _WINDOW, N_FFT, axis=1)
-    power = (spec.real**2 + spec.imag**2).astype(np.float32)
-    mag = np.sqrt(power)
-    total = power.sum(axis=1) + _EPS
+    pitch_frames = _frames(_decimate2(y), PITCH_FRAME_LENGTH, PITCH_HOP, n)
 
-    log_energy = 10.0 * np.log10(total)
-    mel = power @ _MEL.T + _EPS
-    loudness = np.power(mel, 0.3).sum(axis=1)
-    mfcc = np.log(mel) @ _DCT
-
-    f0, voicing, pitch_mag = _pitch(y, n)
+    base = np.full((n, len(BASE_NAMES)), np.nan, dtype=np.float32)  # a column left out shows
+    _spectral(frames, base)
+    f0, voicing, pitch_power = _pitch(pitch_frames)
+    base[:, _COLUMN["voicing"]] = voicing
+    base[:, _COLUMN["h1_h2"]] = _h1_h2(pitch_power, f0)
     voiced = f0 > 0
-    h1_h2 = _h1_h2(pitch_mag, f0)
     semitones = np.where(voiced, 12.0 * np.log2(np.maximum(f0, 1.0) / 27.5), 0.0)
-    f0_st = _interpolate_unvoiced(semitones.astype(np.float32), voiced)
-    v = np.clip(voicing, 1e-3, 1.0 - 1e-3)
-    hnr = np.clip(10.0 * np.log10(v / (1.0 - v)), -20.0, 30.0)
-
-    centroid = (mag @ _FREQS) / (mag.sum(axis=1) + _EPS) / 1000.0
-    cumulative = np.cumsum(power, axis=1)
-    rolloff = _FREQS[np.argmax(cumulative >= 0.85 * cumulative[:, -1:], axis=1)] / 1000.0
-    norm_mag = mag / (mag.sum(axis=1, keepdims=True) + _EPS)
-    flux = np.zeros(n, dtype=np.float32)
-    flux[1:] = np.sqrt(np.sum(np.diff(norm_mag, axis=0) ** 2, axis=1))
-    log_power = np.log(power + _EPS)
-    flatness = np.exp(log_power.mean(axis=1)) / (power.mean(axis=1) + _EPS)
-    db = 10.0 * np.log10(power + _EPS)
-    slope_lo = _slope(db, _B_0_500)
-    slope_hi = _slope(db, _B_500_1500)
-    alpha = 10.0 * np.log10(
-        (power[:, _B_ALPHA_LO].sum(axis=1) + _EPS) / (power[:, _B_ALPHA_HI].sum(axis=1) + _EPS)
-    )
-    hammarberg = db[:, _B_HAM_LO].max(axis=1) - db[:, _B_HAM_HI].max(axis=1)
-    signs = np.signbit(frames)
-    zcr = np.mean(signs[:, 1:] != signs[:, :-1], axis=1)
-
-    base = np.column_stack(
-        [log_energy, loudness, f0_st, voicing, hnr, mfcc, centroid, rolloff, flux, flatness,
-         slope_lo, slope_hi, alpha, hammarberg, zcr, h1_h2]
-    ).astype(np.float32)
-    return np.concatenate([base, deltas(base)], axis=1).astype(np.float32)
+    base[:, _COLUMN["f0_semitone"]] = _interpolate_unvoiced(semitones.astype(np.float32), voiced)
+    v = np.clip(base[:, _COLUMN["voicing"]], 1e-3, 1.0 - 1e-3)
+    base[:, _COLUMN["hnr_db"]] = np.clip(10.0 * np.log10(v / (1.0 - v)), -20.0, 30.0)
+    base[:, _COLUMN["zcr"]] = _zero_crossing_rate(y, n)
+    return np.concatenate([base, deltas(base)], axis=1)
 
 
 # ---------------------------------------------------------------------------

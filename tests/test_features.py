@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +28,19 @@ def test_shape_names_and_determinism():
     assert len(F.FEATURE_NAMES) == F.N_FEATURES == 54
     assert np.array_equal(x, F.extract(y.copy()))
     assert np.all(np.isfinite(x))
+
+
+def reference_signal() -> np.ndarray:
+    """2.5 s that exercise every descriptor: a gliding harmonic voice with vibrato,
+    breath noise, a pause of digital silence and a noise burst."""
+    rng = np.random.default_rng(7)
+    t = np.arange(int(1.2 * SR)) / SR
+    f0 = 140.0 + 60.0 * t + 8.0 * np.sin(2 * np.pi * 5.0 * t)
+    phase = 2 * np.pi * np.cumsum(f0) / SR
+    voice = sum(np.sin(k * phase) * k**-1.3 for k in range(1, 25))
+    voice = 0.3 * voice / np.max(np.abs(voice)) + 0.01 * rng.standard_normal(len(t))
+    burst = 0.05 * rng.standard_normal(int(0.8 * SR))
+    return np.concatenate([voice, np.zeros(int(0.5 * SR)), burst]).astype(np.float32)
 
 
 def harmonic_tone(f0: float, tilt: float, n_harmonics: int, seconds: float = 1.0) -> np.ndarray:
@@ -109,6 +123,53 @@ def test_pitch_tracks_yin_on_speech(corpora_root):
     assert voiced.mean() > 0.2
     rel = np.abs(est[voiced] - yin[:n][voiced]) / yin[:n][voiced]
     assert np.median(rel) < 0.02 and np.mean(rel < 0.05) > 0.85
+
+
+def test_descriptors_match_the_version_the_model_was_trained_on():
+    """The shipped model was trained on these descriptors (VERSION 4); faster code
+    must reproduce them up to float rounding, or bump VERSION and retrain.
+    tests/data/features_v4.npz is ``extract(reference_signal())`` at commit bda6225."""
+    with np.load(Path(__file__).parent / "data" / "features_v4.npz") as ref:
+        expected, version = ref["features"], int(ref["version"])
+    assert version == F.VERSION
+    got = F.extract(reference_signal())
+    assert got.shape == expected.shape
+    scale = expected.std(axis=0) + 1e-6
+    worst = np.max(np.abs(got - expected) / scale, axis=0)
+    assert worst.max() < 1e-3, dict(zip(F.FEATURE_NAMES, worst.round(6)))
+
+
+def test_zero_crossing_rate_counts_each_frames_sign_changes():
+    rng = np.random.default_rng(3)
+    y = (rng.standard_normal(4321) * (rng.random(4321) > 0.3)).astype(np.float32)
+    n = F.n_frames_for(len(y))
+    signs = np.signbit(F._frames(y, F.FRAME_LENGTH, F.HOP_LENGTH, n))
+    by_frame = np.mean(signs[:, 1:] != signs[:, :-1], axis=1)
+    assert np.array_equal(F._zero_crossing_rate(y, n), by_frame)
+    assert np.array_equal(F.extract(y)[:, F.FEATURE_NAMES.index("zcr")],
+                          by_frame.astype(np.float32))
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 11, 12, 1001, 1002])
+def test_decimation_keeps_every_other_sample_of_the_low_pass(n):
+    y = np.random.default_rng(n).standard_normal(n).astype(np.float32)
+    half = len(F._HALFBAND) // 2
+    taps = F._HALFBAND.astype(np.float64)  # symmetric: convolution is correlation
+    full = np.convolve(y.astype(np.float64), taps) if n else np.zeros(0)
+    expected = full[half::2][: (n + 1) // 2]
+    got = F._decimate2(y)
+    assert got.shape == ((n + 1) // 2,)
+    assert np.allclose(got, expected, atol=1e-6)
+
+
+def test_bands_are_the_bins_of_their_frequency_range():
+    bands = {(0.0, 500.0): F._B_0_500, (500.0, 1500.0): F._B_500_1500,
+             (50.0, 1000.0): F._B_ALPHA_LO, (1000.0, 5000.0): F._B_ALPHA_HI,
+             (0.0, 2000.0): F._B_HAM_LO, (2000.0, 5000.0): F._B_HAM_HI}
+    bins = np.arange(len(F._FREQS))
+    for (lo, hi), band in bands.items():
+        inside = (F._FREQS >= lo) & (F._FREQS < hi)
+        assert np.array_equal(bins[band], np.flatnonzero(inside)), (lo, hi)
 
 
 def test_deltas_of_a_ramp_are_its_slope():
