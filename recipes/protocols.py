@@ -81,6 +81,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from ser import evaluate as ev  # noqa: E402
+from ser.heap import retain_freed_memory  # noqa: E402
 
 CORPORA = ("ravdess", "emodb", "emovo")
 DEFAULT_CONFIG = REPO / "recipes" / "aggregate" / "train.yaml"
@@ -598,6 +599,7 @@ def main(argv=None) -> int:
     p.add_argument("--by", default="emotion", metavar="COLUMN",
                    help="for errors: the manifest column that groups the files (default emotion)")
     args = p.parse_args(argv)
+    retain_freed_memory()
     if args.protocol == "ensemble":
         if not args.inputs:
             raise SystemExit("protocols: ensemble wants --inputs RESULT.json ...")

@@ -49,6 +49,7 @@ from ser import evaluate as ev  # noqa: E402
 from ser import manifest as mf  # noqa: E402
 from ser.errors import InputError, cli_guard  # noqa: E402
 from ser.features import FeatureCache  # noqa: E402
+from ser.heap import retain_freed_memory  # noqa: E402
 from ser.runtime import ArousalModel  # noqa: E402
 
 CONTEXTS = ("speaker", "stream", "corpus", "none", "file")
@@ -128,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                         "speakers (speaker and stream contexts; default: the model's, 0)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     args = p.parse_args(argv)
+    retain_freed_memory()
     model = ArousalModel.load(args.model)  # a missing or bad file: InputError, one line
     if args.keep_offset is not None:
         model.set_keep_offset(args.keep_offset, "--keep-offset")

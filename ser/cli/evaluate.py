@@ -16,6 +16,7 @@ import json
 import sys
 
 from ser.errors import EXIT_INPUT_ERROR, cli_guard
+from ser.heap import retain_freed_memory
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -36,6 +37,7 @@ def _parser() -> argparse.ArgumentParser:
 @cli_guard("ser-eval")
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    retain_freed_memory()
     from ser.evaluate import evaluate_manifest, format_report
     from ser.features import FeatureCache
     from ser.runtime import ArousalModel

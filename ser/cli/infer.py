@@ -16,6 +16,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from ser.errors import InputError, cli_guard, report
+from ser.heap import retain_freed_memory
 
 AUDIO_SUFFIXES = {".wav", ".flac", ".ogg", ".oga", ".aif", ".aiff", ".au", ".w64", ".caf", ".mp3"}
 COMMAND = "ser-infer"
@@ -127,6 +128,7 @@ def _results(paths: list[str], args: argparse.Namespace) -> Iterator[tuple[str, 
 def main(argv: list[str] | None = None) -> int:
     for name in BLAS_THREADS:
         os.environ.setdefault(name, "1")
+    retain_freed_memory()
     args = _parse_args(argv)
     paths = list(expand_paths(args.paths))
     if args.plot and len(paths) != 1:

@@ -23,6 +23,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from ser.errors import EXIT_INTERRUPTED, InputError, cli_guard  # noqa: E402
+from ser.heap import retain_freed_memory  # noqa: E402
 
 COMMAND = "ser-loop"
 EXAMPLES = Path(__file__).resolve().parent.parent / "assets" / "examples"
@@ -160,6 +161,7 @@ class _StopFlag:
 @cli_guard(COMMAND)
 def main(argv: list[str] | None = None) -> int:
     args = _parse_args(argv)
+    retain_freed_memory()
     from planner.ground import GroundingError
     from planner.loop import EventLog, LoopConfig
     from planner.pddl import PDDLError

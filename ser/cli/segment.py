@@ -25,6 +25,7 @@ import numpy as np
 
 from ser import audio, segment
 from ser.errors import InputError, cli_guard, report
+from ser.heap import retain_freed_memory
 from ser.vad import GMMVad
 
 COMMAND = "ser-segment"
@@ -91,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
 @cli_guard(COMMAND)
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    retain_freed_memory()
     if args.min_silence <= 0 or args.min_utterance < 0:
         raise InputError("arguments", "--min-silence must be > 0 and --min-utterance >= 0")
     vad = GMMVad.load(args.vad_model) if args.vad_model else GMMVad.default()

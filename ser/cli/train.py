@@ -17,6 +17,7 @@ import os
 import sys
 
 from ser.errors import cli_guard
+from ser.heap import retain_freed_memory
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -35,6 +36,7 @@ def _parser() -> argparse.ArgumentParser:
 @cli_guard("ser-train")
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    retain_freed_memory()
     from ser import train
 
     overrides: dict = {}
