@@ -27,6 +27,7 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_v] = "1"  # "on one core": set before numpy loads BLAS
 
 import argparse  # noqa: E402
+import importlib.util  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -189,6 +190,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--long-hours", type=float, default=2.0)
     ap.add_argument("--vad-model", default=str(vad.DEFAULT_MODEL))
     args = ap.parse_args(argv)
+    missing = [pkg for mod, pkg in (("webrtcvad", "webrtcvad-wheels"), ("silero_vad", "silero-vad"))
+               if importlib.util.find_spec(mod) is None]
+    if missing:
+        print(f"bench_vad: the baselines need {', '.join(missing)}: pip install -e '.[bench]'",
+              file=sys.stderr)
+        return 2
 
     model = vad.GMMVad.load(args.vad_model)
     t0 = time.time()
