@@ -31,17 +31,13 @@ def retain_freed_memory() -> bool:
     """Raise glibc's mmap and trim thresholds (once); True where it took effect."""
     global _applied
     if _applied is None:
-        _applied = _mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD) and _mallopt(
-            _M_TRIM_THRESHOLD, TRIM_THRESHOLD
-        )
+        _applied = False
+        if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc":
+            try:
+                process = ctypes.CDLL(None)  # the interpreter's own symbols, glibc's among them
+                _applied = all(process.mallopt(ctypes.c_int(parameter), ctypes.c_int(value))
+                               for parameter, value in ((_M_MMAP_THRESHOLD, MMAP_THRESHOLD),
+                                                        (_M_TRIM_THRESHOLD, TRIM_THRESHOLD)))
+            except (OSError, AttributeError):
+                pass
     return _applied
-
-
-def _mallopt(parameter: int, value: int) -> bool:
-    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
-        return False
-    try:
-        process = ctypes.CDLL(None)  # the interpreter's own symbols, glibc's among them
-        return bool(process.mallopt(ctypes.c_int(parameter), ctypes.c_int(value)))
-    except (OSError, AttributeError):
-        return False
