@@ -100,13 +100,16 @@ def _padded(y: np.ndarray) -> np.ndarray:
 
 
 def build_session(files: list[Path], rng: np.random.Generator,
-                  gap_range: tuple[float, float] = (0.2, 3.0), lead: float = 1.0) -> Session:
-    """Concatenate files with random silences; labels per file from its clean energy."""
+                  gap_range: tuple[float, float] = (0.2, 3.0), lead: float = 1.0,
+                  labeller=None) -> Session:
+    """Concatenate files with random silences; labels per file from its clean energy
+    (``labeller``, default :func:`energy_labels`)."""
+    labeller = labeller or energy_labels
     ys, labs = [np.zeros(int(lead * 50) * FRAME, np.float32)], [np.zeros(int(lead * 50), bool)]
     for f in files:
         y = _padded(audio.load(f))
         ys.append(y)
-        labs.append(energy_labels(y))
+        labs.append(labeller(y))
         g = int(round(rng.uniform(*gap_range) * 50))
         ys.append(np.zeros(g * FRAME, np.float32))
         labs.append(np.zeros(g, bool))
@@ -187,6 +190,19 @@ def fan(n: int, rng: np.random.Generator) -> np.ndarray:
     tone = sum(np.sin(2 * np.pi * k * f * t + rng.uniform(0, 6.3)) / k for k in range(1, 6))
     x = _shaped(n, rng, rng.uniform(0.5, 1.5)) + rng.uniform(0.1, 0.6) * tone / np.std(tone)
     return (x / x.std()).astype(np.float32)
+
+
+def band_limit(y: np.ndarray, kind: str) -> np.ndarray:
+    """``"8k"``: through an 8 kHz recorder (resampled down and back up);
+    ``"telephone"``: 300-3400 Hz, as a phone line or a cheap microphone passes it."""
+    if kind == "8k":
+        return audio.resample(audio.resample(y, audio.SR, 8000), 8000, audio.SR)[:len(y)]
+    if kind == "telephone":
+        spec = np.fft.rfft(y.astype(np.float64))
+        f = np.fft.rfftfreq(len(y), 1 / audio.SR)
+        spec[(f < 300) | (f > 3400)] = 0
+        return np.fft.irfft(spec, n=len(y)).astype(np.float32)
+    raise ValueError(f"band limit {kind!r}: expected 8k or telephone")
 
 
 def mix(session: Session, noise: np.ndarray, snr_db: float) -> np.ndarray:

@@ -16,6 +16,12 @@ Why it looks like this:
   corrupt frame) raises at that point, after the good blocks were yielded,
   so a streaming consumer keeps what it already had.
 * Clipped audio is processed; :class:`ClippingWarning` says how much.
+* Float files have no full scale: one whose samples pass 1.0 is loud, not
+  broken, so it is scaled down as a whole (its peak to ``FLOAT_PEAK``; a
+  first pass over the file finds the peak) instead of clipped, and
+  :class:`ScaledWarning` says by how much.  Nothing downstream depends on
+  absolute level (the VAD and wearer gate are relative, features are
+  normalised per speaker).
 """
 
 from __future__ import annotations
@@ -43,6 +49,14 @@ _MAGIC = {b"RIFF": "WAV", b"RIFX": "WAV", b"RF64": "WAV", b"fLaC": "FLAC",
 
 class ClippingWarning(UserWarning):
     """The file has samples at full scale; it is processed anyway."""
+
+
+class ScaledWarning(UserWarning):
+    """A float file went past full scale; it was scaled down as a whole, not clipped."""
+
+
+FLOAT_PEAK = 0.99
+_FLOAT_SUBTYPES = ("FLOAT", "DOUBLE")
 
 
 @dataclass(frozen=True)
@@ -226,8 +240,30 @@ def _rechunk(blocks: Iterable[np.ndarray], size: int) -> Iterator[np.ndarray]:
         yield np.concatenate(pending)
 
 
+def _float_peak(p: str, block_frames: int) -> float:
+    """Largest finite |sample| of a float file (0 for other subtypes): the pre-pass."""
+    peak = 0.0
+    with _open(p) as f:
+        if f.subtype not in _FLOAT_SUBTYPES:
+            return 0.0
+        while True:
+            try:
+                block = f.read(block_frames, dtype="float32", always_2d=True)
+            except (sf.LibsndfileError, RuntimeError):
+                break  # the reading pass reports it, at its place
+            if len(block) == 0:
+                break
+            finite = block[np.isfinite(block)]
+            if len(finite):
+                peak = max(peak, float(np.abs(finite).max()))
+    return peak
+
+
 def _iter_native(p: str, block_frames: int, stats: dict) -> Iterator[tuple[np.ndarray, int]]:
     """Mono float32 blocks at the file's own rate, checked as they are read."""
+    peak = _float_peak(p, block_frames)
+    gain = np.float32(FLOAT_PEAK / peak) if peak > 1.0 else None
+    stats["scaled_from"] = peak if gain is not None else None
     with _open(p) as f:
         sr_in = int(f.samplerate)
         if f.frames == 0:
@@ -249,6 +285,8 @@ def _iter_native(p: str, block_frames: int, stats: dict) -> Iterator[tuple[np.nd
                 rows = ~np.isfinite(block).all(axis=1)
                 bad = pos + int(np.flatnonzero(rows)[0])
                 raise InputError(p, f"NaN or infinite sample at {bad / sr_in:.3f} s")
+            if gain is not None:
+                block *= gain
             clipped = int((np.abs(block) >= CLIP_LEVEL).any(axis=1).sum())
             stats["clipped"] += clipped
             stats["frames"] += len(block)
@@ -279,6 +317,10 @@ def iter_blocks(path: str | os.PathLike, block_seconds: float = 10.0,
             yield res.flush()
 
     yield from _rechunk(converted(), size)
+    if stats.get("scaled_from"):
+        warnings.warn(ScaledWarning(
+            f"{p}: float samples reach {stats['scaled_from']:.3g} x full scale: scaled by "
+            f"1/{stats['scaled_from'] / FLOAT_PEAK:.3g} as a whole (not clipped)"), stacklevel=2)
     if stats["frames"] and stats["clipped"] / stats["frames"] > CLIP_WARN_FRACTION:
         warnings.warn(ClippingWarning(
             f"{p}: {100 * stats['clipped'] / stats['frames']:.2f}% of samples clipped "

@@ -27,6 +27,7 @@ The mapping, documented because the planner's thresholds depend on it:
 
 from __future__ import annotations
 
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -42,10 +43,13 @@ from planner.loop import (
     LoopConfig,
     Observation,
     ObservationFile,
+    SensorNote,
     StreamLost,
     make_clock,
 )
 from ser.errors import InputError
+from ser.listen import bandwidth
+from ser.listen.crosstalk import CrossTalk
 
 CHUNK_SECONDS = 0.1
 DOMAIN_DIR = Path(planner.__file__).resolve().parent / "domains" / "squirrel_emotion"
@@ -96,11 +100,13 @@ class ChildStats:
     utterances: int = 0
     labels: Counter = field(default_factory=Counter)
     p_high_sum: float = 0.0
+    crosstalk: int = 0  # utterances heard here that belonged to another child
 
     def as_dict(self) -> dict:
         n = self.utterances
         return {
             "utterances": n,
+            "crosstalk": self.crosstalk,
             "high_pct": 100.0 * self.labels["high"] / n if n else 0.0,
             "low_pct": 100.0 * self.labels["low"] / n if n else 0.0,
             "mean_p_high": self.p_high_sum / n if n else None,
@@ -114,15 +120,27 @@ class SpeechSensor:
     is that child's StreamRecognizer. When the chunks stop (the file ended) or
     fail (the file is corrupt from some point), the recogniser is flushed, so
     nothing already heard is lost, and the stream is reported lost.
+
+    With ``crosstalk`` (shared by the children's sensors) every chunk's levels
+    go there too, and each utterance is attributed before it is classified:
+    one another microphone hears louder is not this child's, is logged as a
+    ``crosstalk`` note, and never reaches this child's statistics or arousal.
     """
 
     def __init__(self, child: str, chunks: Iterable[np.ndarray], stream, sr: int = 16000,
-                 filter_config: FilterConfig | None = None, fluent: str = "arousal"):
+                 filter_config: FilterConfig | None = None, fluent: str = "arousal",
+                 crosstalk: CrossTalk | None = None):
         self.child = child
         self.fluent = fluent
         self._chunks: Iterator[np.ndarray] = iter(chunks)
         self._stream = stream
         self._sr = sr
+        self._crosstalk = crosstalk
+        self._notes: list[SensorNote] = []
+        self._t = 0.0  # loop time of the current poll, for the notes
+        if crosstalk is not None:
+            crosstalk.add(child)
+            stream.accept = self._accept
         self._filter = ArousalFilter(filter_config)
         self.audio_t = 0.0
         self.stats = ChildStats()
@@ -136,8 +154,16 @@ class SpeechSensor:
         """Utterances and high/low shares, merged into the loop's per-child summary."""
         return self.stats.as_dict()
 
+    def _accept(self, start: float, end: float) -> bool:
+        a = self._crosstalk.attribute(self.child, start, end)
+        if a.crosstalk:
+            self.stats.crosstalk += 1
+            self._notes.append(SensorNote(self._t, self.child, "crosstalk", a.to_dict()))
+        return not a.crosstalk
+
     def poll(self, t: float) -> list:
         out: list = []
+        self._t = t
         while not self._done and self.audio_t < t - 1e-9:
             try:
                 chunk = next(self._chunks)
@@ -148,20 +174,29 @@ class SpeechSensor:
                 self._finish(t, out, f"unreadable after {self.audio_t:.1f} s: {exc}")
                 break
             self.audio_t += len(chunk) / self._sr
+            if self._crosstalk is not None:
+                self._crosstalk.push(self.child, chunk)
             for result in self._stream.push(chunk):
                 out.append(self._observation(t, result))
-        return out
+        return self._take_notes() + out
+
+    def _take_notes(self) -> list:
+        notes, self._notes = self._notes, []
+        return notes
 
     def close(self, t: float) -> list:
         """The loop stops early: the utterance still open is classified, nothing is lost."""
         if self._done:
             return []
         self._done = True
-        return [self._observation(t, result) for result in self._stream.flush()]
+        self._t = t
+        obs = [self._observation(t, result) for result in self._stream.flush()]
+        return self._take_notes() + obs
 
     def _finish(self, t: float, out: list, reason: str) -> None:
         for result in self._stream.flush():
             out.append(self._observation(t, result))
+        out.extend(self._take_notes())
         out.append(StreamLost(t, self.child, reason))
         self._done = True
 
@@ -266,11 +301,22 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
         arousal_model.set_keep_offset(keep_offset, "--keep-offset")
     session = arousal_model.session() if arousal_model is not None else None
 
-    def stream():  # with a session, the children's streams pool their statistics
-        return recognizer.stream() if session is None else \
-            recognizer.stream(arousal_model.normalizer(session))
+    def stream(path):  # with a session, the children's streams pool their statistics
+        narrow = False
+        if Path(path).is_file():  # band-limited recordings get the narrow-band VAD
+            band = bandwidth.scan_file(path)
+            if band.narrow:
+                warnings.warn(bandwidth.BandLimitedWarning(bandwidth.notice(path, band)),
+                              stacklevel=3)
+            narrow = band.narrow
+        kwargs = {"narrow": True} if narrow else {}
+        if session is not None:
+            kwargs["normalizer"] = arousal_model.normalizer(session)
+        return recognizer.stream(**kwargs)
 
-    sensors = [SpeechSensor(child, source_factory(path), stream(), filter_config=filter_config)
+    crosstalk = CrossTalk() if len(mics) > 1 else None
+    sensors = [SpeechSensor(child, source_factory(path), stream(path),
+                            filter_config=filter_config, crosstalk=crosstalk)
                for child, path in sorted(mics.items())] + others
     log = log or EventLog()
     loop = Loop(model, make_clock(speed), log, sensors, config, specs, meta=meta,

@@ -1,4 +1,5 @@
-"""The whole chain as one object: audio -> GMM VAD -> segmenter -> features -> LSTM.
+"""The whole chain as one object: audio -> listener (GMM VAD + wearer gate) -> segmenter
+-> features -> LSTM.
 
 :class:`StreamRecognizer` is the primary form: it takes 16 kHz chunks (a
 microphone, or a file replayed as one) and returns each utterance's result as
@@ -7,6 +8,11 @@ file through the same object block by block, so file and stream results are
 the same by construction and memory stays flat in the file's length: only the
 audio of the utterance still open is kept.
 
+:class:`MultiStreamRecognizer` runs several microphones recorded together
+(one per child) and attributes each utterance to the microphone that hears
+it loudest (``ser.listen.crosstalk``) *before* it is classified, so a
+child's running statistics and arousal never take in another child's speech.
+
 Per-stream normalisation: each stream owns running feature statistics primed
 by the model's global ones (``ArousalModel.normalizer``), the deployment form
 of per-speaker normalisation (one child, one lapel microphone).
@@ -14,12 +20,16 @@ of per-speaker normalisation (one child, one lapel microphone).
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ser import audio, features
+from ser.listen import Listener, bandwidth
+from ser.listen.crosstalk import Attribution, CrossTalk
 from ser.runtime import ArousalModel
 from ser.segment import FRAME_SECONDS, StreamSegmenter, Utterance
 from ser.vad import GMMVad
@@ -68,13 +78,20 @@ class FileResult:
 
 
 class Recognizer:
-    """A loaded model and VAD; cheap to make streams from (one per microphone)."""
+    """A loaded model and listener; cheap to make streams from (one per microphone).
+
+    ``wearer=True`` (default) hears only the microphone's wearer (a lapel
+    microphone among other children); ``wearer=False`` anyone who speaks.
+    """
 
     def __init__(self, model_path: str | Path | None = None, *, vad: GMMVad | None = None,
                  threshold: float = 0.5, min_silence: float = 0.5, min_utterance: float = 1.0,
-                 max_utterance: float = 30.0):
+                 max_utterance: float = 30.0, wearer: bool = True):
         self.model = ArousalModel.load(model_path)
         self.vad = vad or GMMVad.default()
+        self.wearer = bool(wearer)
+        self.listener = Listener(self.vad, wearer=wearer)
+        self._narrow: Listener | None = None
         self.threshold = float(threshold)
         self.min_silence = float(min_silence)
         self.min_utterance = float(min_utterance)
@@ -85,11 +102,30 @@ class Recognizer:
         """The shipped default model (trained by ``recipes/aggregate``)."""
         return cls(None, **kwargs)
 
-    def stream(self, normalizer=None) -> StreamRecognizer:
-        """A fresh stream with its own VAD state and segmenter. Its normalisation
+    def listener_for(self, narrow: bool) -> Listener:
+        """The listener for full-band input, or (loaded once, when first needed) the
+        narrow-band one for 8 kHz and telephone-band input."""
+        if not narrow:
+            return self.listener
+        if self._narrow is None:
+            self._narrow = Listener(GMMVad.default(narrow=True), self.listener.gate,
+                                    wearer=self.wearer)
+        return self._narrow
+
+    def stream(self, normalizer=None, accept: Callable[[float, float], bool] | None = None,
+               narrow: bool = False) -> StreamRecognizer:
+        """A fresh stream with its own listener state and segmenter. Its normalisation
         statistics are its own too, unless ``normalizer`` (from another stream of the
-        same speaker, e.g. the previous file) carries them over."""
-        return StreamRecognizer(self, normalizer)
+        same speaker, e.g. the previous file) carries them over.  ``accept(start, end)``,
+        when given, is asked before each utterance (or window) is classified; what it
+        refuses is neither classified nor added to the statistics.  ``narrow`` takes
+        the narrow-band VAD (8 kHz or telephone-band input)."""
+        return StreamRecognizer(self, normalizer, accept, narrow)
+
+    def streams(self, mics: Sequence[str], normalizers: Mapping[str, object] | None = None
+                ) -> MultiStreamRecognizer:
+        """Streams for microphones recorded together, with cross-talk attributed."""
+        return MultiStreamRecognizer(self, mics, normalizers)
 
     def recognize_file(self, path: str | Path, segment: str = "vad",
                        normalizer=None) -> FileResult:
@@ -105,7 +141,11 @@ class Recognizer:
             return result
         if segment != "vad":
             raise ValueError(f"segment must be 'vad' or 'none', not {segment!r}")
-        stream = self.stream(normalizer)
+        band = bandwidth.scan_file(path)
+        if band.narrow:
+            warnings.warn(bandwidth.BandLimitedWarning(bandwidth.notice(path, band)),
+                          stacklevel=2)
+        stream = self.stream(normalizer, narrow=band.narrow)
         result = FileResult(path, 0.0)
         for block in audio.iter_blocks(path, block_seconds=10.0):
             result.utterances += stream.push(block)
@@ -127,10 +167,12 @@ class Recognizer:
 class StreamRecognizer:
     """Chunks in, closed utterances' results out; keeps only the open utterance's audio."""
 
-    def __init__(self, recognizer: Recognizer, normalizer=None):
+    def __init__(self, recognizer: Recognizer, normalizer=None,
+                 accept: Callable[[float, float], bool] | None = None, narrow: bool = False):
         self.recognizer = recognizer
         self.model = recognizer.model
-        self.vad = recognizer.vad.stream()
+        self.listener = recognizer.listener_for(narrow).stream()
+        self.accept = accept
         self.segmenter = StreamSegmenter(FRAME_SECONDS, recognizer.min_silence,
                                          recognizer.min_utterance)
         self.normalizer = normalizer if normalizer is not None else self.model.normalizer()
@@ -146,12 +188,12 @@ class StreamRecognizer:
         chunk = np.asarray(chunk, dtype=np.float32).reshape(-1)
         self.samples_seen += len(chunk)
         self._buffer = np.concatenate([self._buffer, chunk]) if len(self._buffer) else chunk.copy()
-        closed = self.segmenter.push(self.vad.push(chunk))
+        closed = self.segmenter.push(self.listener.push(chunk))
         return self._finish(closed)
 
     def flush(self) -> list[UtteranceResult]:
         """End of stream: decide the last frames and close any open utterance."""
-        closed = self.segmenter.push(self.vad.flush()) + self.segmenter.flush()
+        closed = self.segmenter.push(self.listener.flush()) + self.segmenter.flush()
         return self._finish(closed, final=True)
 
     def classify(self, y: np.ndarray, start: float) -> UtteranceResult:
@@ -182,7 +224,8 @@ class StreamRecognizer:
             piece = self._buffer[i - self._buffer_start: min(b, i + window) - self._buffer_start]
             if len(piece) < window and (partial or i > a) and len(piece) < min_tail:
                 break
-            out.append(self.classify(piece, i / audio.SR))
+            if self.accept is None or self.accept(i / audio.SR, (i + len(piece)) / audio.SR):
+                out.append(self.classify(piece, i / audio.SR))
         return out
 
     def _classify_utterance(self, u: Utterance) -> list[UtteranceResult]:
@@ -209,7 +252,8 @@ class StreamRecognizer:
         out = []
         while speech_until - start >= window:
             piece = self._buffer[start - self._buffer_start: start + window - self._buffer_start]
-            out.append(self.classify(piece, start / audio.SR))
+            if self.accept is None or self.accept(start / audio.SR, (start + window) / audio.SR):
+                out.append(self.classify(piece, start / audio.SR))
             start += window
         if out:
             self._partial_frame, self._done_until = open_frame, start
@@ -237,4 +281,41 @@ class StreamRecognizer:
                 "buffered_seconds": len(self._buffer) / audio.SR}
 
 
-__all__ = ["FileResult", "Recognizer", "StreamRecognizer", "UtteranceResult"]
+class MultiStreamRecognizer:
+    """Microphones recorded together (one per child), each with its own stream.
+
+    ``push({mic: chunk})`` takes the same stretch of time from every
+    microphone and returns ``(mic, result)`` for each utterance that closed
+    and belongs to that microphone's wearer.  An utterance another microphone
+    hears louder is not classified; its :class:`Attribution` (``crosstalk``
+    true) is in :attr:`attributions`, as are those kept.
+    """
+
+    def __init__(self, recognizer: Recognizer, mics: Sequence[str],
+                 normalizers: Mapping[str, object] | None = None):
+        self.crosstalk = CrossTalk()
+        self.attributions: list[Attribution] = []
+        normalizers = normalizers or {}
+        self.streams = {}
+        for mic in mics:
+            self.crosstalk.add(mic)
+            self.streams[mic] = recognizer.stream(normalizers.get(mic), self._acceptor(mic))
+
+    def _acceptor(self, mic: str) -> Callable[[float, float], bool]:
+        def accept(start: float, end: float) -> bool:
+            a = self.crosstalk.attribute(mic, start, end)
+            self.attributions.append(a)
+            return not a.crosstalk
+        return accept
+
+    def push(self, chunks: Mapping[str, np.ndarray]) -> list[tuple[str, UtteranceResult]]:
+        for mic, chunk in chunks.items():
+            self.crosstalk.push(mic, chunk)
+        return [(mic, r) for mic, chunk in chunks.items() for r in self.streams[mic].push(chunk)]
+
+    def flush(self) -> list[tuple[str, UtteranceResult]]:
+        return [(mic, r) for mic, s in self.streams.items() for r in s.flush()]
+
+
+__all__ = ["FileResult", "MultiStreamRecognizer", "Recognizer", "StreamRecognizer",
+           "UtteranceResult"]

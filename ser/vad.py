@@ -72,6 +72,8 @@ SNR_CLIP = 25.0  # natural-log units
 BLOCK_FRAMES = 2000  # frames per internal block (keeps FFT work in cache)
 
 DEFAULT_MODEL = Path(__file__).resolve().parent / "assets" / "vad_gmm.npz"
+# the same recipe on band-limited sessions (8 kHz recorders, 300-3400 Hz telephone band)
+NARROW_MODEL = Path(__file__).resolve().parent / "assets" / "vad_gmm_narrow.npz"
 
 FEATURE_NAMES = (
     [f"snr_band{b:02d}" for b in range(N_BANDS)]
@@ -452,8 +454,9 @@ class GMMVad:
                 raise InputError(p, f"VAD model lacks {exc}") from None
 
     @classmethod
-    def default(cls) -> GMMVad:
-        return cls.load(DEFAULT_MODEL)
+    def default(cls, narrow: bool = False) -> GMMVad:
+        """The shipped model; ``narrow`` for band-limited input (``ser.listen.bandwidth``)."""
+        return cls.load(NARROW_MODEL if narrow else DEFAULT_MODEL)
 
     def save(self, path: str | os.PathLike, **extra) -> None:
         arrays = {"feature_names": np.array(FEATURE_NAMES), "mean": self.mean,

@@ -16,13 +16,14 @@ from planner.loop.observations import (
     Observation,
     ObservationFile,
     Sensor,
+    SensorNote,
     StreamEnded,
     StreamLost,
 )
 
 __all__ = [
     "Dispatcher", "EventLog", "FailureSpec", "Loop", "LoopConfig", "Model", "Monitor",
-    "NoPlan", "Observation", "ObservationFile", "Prediction", "Sensor", "SimClock", "Step", "StreamEnded",
+    "NoPlan", "Observation", "ObservationFile", "Prediction", "Sensor", "SensorNote", "SimClock", "Step", "StreamEnded",
     "StreamLost", "WallClock", "WorldState", "make_clock", "percentile", "read_events",
     "simulate",
 ]

@@ -33,7 +33,13 @@ from planner.loop.dispatch import Dispatcher, FailureSpec, Outcome
 from planner.loop.events import EventLog
 from planner.loop.model import Model
 from planner.loop.monitor import Monitor, simulate
-from planner.loop.observations import Observation, Sensor, StreamEnded, StreamLost
+from planner.loop.observations import (
+    Observation,
+    Sensor,
+    SensorNote,
+    StreamEnded,
+    StreamLost,
+)
 from planner.loop.replan import Replanner
 
 
@@ -300,6 +306,8 @@ class Loop:
             self.log.emit(item.t, "stream_lost", item.child, why=item.reason)
         elif isinstance(item, StreamEnded):
             self.log.emit(item.t, "stream_end", item.child)
+        elif isinstance(item, SensorNote):
+            self.log.emit(item.t, item.kind, item.child, **item.detail)
 
     def _decay(self, t: float) -> None:
         """Report each observed estimate once when its confidence has decayed below the bar."""

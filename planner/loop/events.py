@@ -26,6 +26,9 @@ Event types (besides ``t``, ``type`` and ``child``):
   happening changed); ``action_failed``, ``action_aborted``, ``blocked``;
 - ``no_plan``: ``why`` (unsolvable, timeout, ...), ``then`` (fallback, wait),
   ``action``, ``retry_at``; ``replan_storm``;
+- a sensor's own notes (``SensorNote``), e.g. speech's ``crosstalk``: an utterance
+  heard on ``mic`` that belongs to ``owner`` (``share`` of its frames loudest there,
+  ``level_db`` per microphone), so it was not observed for ``mic``'s child;
 - ``stream_lost``: ``why``; ``estimate_stale``: ``fluent``, ``belief``, ``confidence``;
 - ``goal_change``, ``goal_reached``, ``stopped``, ``interrupted``;
 - ``summary`` (last): ``completed``, ``completion_time``, ``replans`` by reason,

@@ -57,6 +57,17 @@ class StreamLost:
 
 
 @dataclass(frozen=True)
+class SensorNote:
+    """A decision of a sensor's own that the log should show (e.g. whose an utterance
+    was); the loop logs it as an event of type ``kind`` and acts on nothing in it."""
+
+    t: float
+    child: str
+    kind: str
+    detail: Mapping[str, object] = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
 class StreamEnded:
     """A sensor's recording ended normally (nothing more will come from it)."""
 

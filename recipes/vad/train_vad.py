@@ -61,6 +61,8 @@ def training_frames(cfg: dict, root: Path, rng: np.random.Generator):
             z = make_noise(kind, len(sess.y), rng, others)
             y = vt.mix(sess, z, rng.uniform(*cfg["snr_db"]))
         y = (y * 10 ** (rng.uniform(*cfg["gain_db"]) / 20)).astype(np.float32)
+        if cfg.get("band"):  # the narrow-band model: every session band-limited
+            y = vt.band_limit(y, ("8k", "telephone")[i % 2])
         f = vad.features(y)
         feats.append(f)
         labels.append(sess.labels[:len(f)])
@@ -89,8 +91,10 @@ def dev_sets(cfg: dict, root: Path, rng: np.random.Generator):
     sess = vt.build_session(files, rng)
     bab = [f for a in cfg["ravdess_actors"][:5] for f in vt.ravdess_files(root, a)]
     out = []
-    for kind, snr in cfg["dev_conditions"]:
+    for j, (kind, snr) in enumerate(cfg["dev_conditions"]):
         y = sess.y if kind == "none" else vt.mix(sess, make_noise(kind, len(sess.y), rng, bab), snr)
+        if cfg.get("band"):
+            y = vt.band_limit(y, ("8k", "telephone")[j % 2])
         out.append((f"{kind} {snr}", y, sess.labels))
     return out
 
@@ -144,6 +148,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=str(Path(__file__).with_name("config.yaml")))
     ap.add_argument("--out", default=str(vad.DEFAULT_MODEL))
     ap.add_argument("--sessions", type=int, help="override the number of sessions")
+    ap.add_argument("--band", choices=["narrow"],
+                    help="fit the narrow-band model: every session through an 8 kHz recorder "
+                         "or a 300-3400 Hz telephone band (ser/assets/vad_gmm_narrow.npz)")
     ap.add_argument("--reuse-main", metavar="NPZ",
                     help="take the GMM pair from an earlier run with this config (the data "
                          "are regenerated identically) and only re-tune the decision")
@@ -152,6 +159,10 @@ def main(argv: list[str] | None = None) -> int:
         cfg = yaml.safe_load(fh)
     if args.sessions:
         cfg["sessions"] = args.sessions
+    if args.band:
+        cfg["band"] = args.band
+        if args.out == str(vad.DEFAULT_MODEL):
+            args.out = str(vad.NARROW_MODEL)
     root = vt.data_root()
     rng = np.random.default_rng(cfg["seed"])
     t0 = time.time()

@@ -37,6 +37,13 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         default="vad",
         help="vad: utterances from the GMM VAD (default); none: the whole file is one utterance",
     )
+    parser.add_argument(
+        "--listen",
+        choices=("wearer", "anyone"),
+        default="wearer",
+        help="wearer: only the microphone's wearer is heard, other voices in the room are "
+        "not (default); anyone: every voice the VAD finds",
+    )
     fmt = parser.add_mutually_exclusive_group()
     fmt.add_argument("--json", action="store_true", help="one JSON object per file per line")
     fmt.add_argument("--csv", action="store_true", help="one CSV row per utterance")
@@ -93,11 +100,11 @@ def _format_csv_rows(result) -> list[str]:
 _WORKER = None
 
 
-def _init_worker(model: str | None) -> None:
+def _init_worker(model: str | None, wearer: bool = True) -> None:
     global _WORKER
     from ser.recognize import Recognizer
 
-    _WORKER = Recognizer(model) if model else Recognizer.from_pretrained()
+    _WORKER = Recognizer(model, wearer=wearer)
 
 
 def _work(job: tuple[str, str], normalizer=None):
@@ -113,14 +120,15 @@ def _work(job: tuple[str, str], normalizer=None):
 def _results(paths: list[str], args: argparse.Namespace) -> Iterator[tuple[str, object, str | None]]:
     jobs = [(p, args.segment) for p in paths]
     if args.jobs == 1 or len(jobs) == 1:
-        _init_worker(args.model)
+        _init_worker(args.model, args.listen == "wearer")
         shared = _WORKER.model.normalizer() if args.one_stream else None
         # one speaker's statistics, updated utterance by utterance across the files
         yield from (_work(job, shared) for job in jobs)
         return
     import multiprocessing as mp
 
-    with mp.get_context("spawn").Pool(args.jobs, _init_worker, (args.model,)) as pool:
+    with mp.get_context("spawn").Pool(args.jobs, _init_worker,
+                                      (args.model, args.listen == "wearer")) as pool:
         yield from pool.imap(_work, jobs)
 
 

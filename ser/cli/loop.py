@@ -68,6 +68,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="keep this share (0-1) of each child's offset from all the "
                              "children's pooled statistics, against the one-class trap "
                              "(default: the model's, 0)")
+    parser.add_argument("--listen", choices=["wearer", "anyone"], default="wearer",
+                        help="hear only each microphone's wearer (default), or anyone")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     parser.add_argument("--timing", action="store_true",
                         help="add wall-clock planner times to the log (no longer reproducible)")
@@ -85,6 +87,12 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     if not 0.01 <= args.chunk <= 5.0:
         parser.error("--chunk must lie between 0.01 and 5 seconds")
     return args
+
+
+def _recognizer(listen: str):
+    from ser.recognize import Recognizer
+
+    return Recognizer.from_pretrained(wearer=listen == "wearer")
 
 
 def _narrate(event: dict) -> None:
@@ -114,6 +122,10 @@ def _narrate(event: dict) -> None:
         line = f"start {event['action']} [{event['duration']:g} s]"
     elif kind in ("action_failed", "action_aborted", "blocked"):
         line = f"{kind.replace('_', ' ')}: {event['action']} ({event.get('why') or event.get('condition')})"
+    elif kind == "crosstalk":
+        line = (f"{child} heard {event['start']:.1f}-{event['end']:.1f} s, but it is "
+                f"{event['owner']}'s voice (loudest on {event['owner']}'s microphone): "
+                "not observed")
     elif kind in ("stream_lost", "estimate_stale"):
         line = f"{child} {kind.replace('_', ' ')}" + (f": {event['why']}" if "why" in event else
                                                        f" (confidence {event['confidence']:.2f})")
@@ -199,7 +211,8 @@ def main(argv: list[str] | None = None) -> int:
             meta={"seed": args.seed, "domain": domain.name, "problem": problem.name,
                   "mics": {c: Path(p).name for c, p in sorted(mics.items())},
                   "speed": args.speed, "chunk": args.chunk},
-            should_stop=lambda: stop.requested, keep_offset=args.keep_offset)
+            should_stop=lambda: stop.requested, keep_offset=args.keep_offset,
+            recognizer=_recognizer(args.listen) if mics else None)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

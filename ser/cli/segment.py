@@ -1,7 +1,10 @@
-"""``ser-segment FILE... [--json] [--frames]``: utterances found by the GMM VAD.
+"""``ser-segment FILE... [--json] [--frames] [--listen wearer|anyone]``: utterances.
 
 Each file is streamed block by block (memory flat in file length) through
-the VAD and the segmenter.  Text output per file::
+the listener (the GMM VAD and, by default, the wearer gate: only the
+microphone's wearer counts as speech; ``--listen anyone`` for the VAD alone)
+and the segmenter.  Band-limited files (8 kHz, telephone band) are heard with
+the narrow-band VAD, and a one-line warning says so.  Text output per file::
 
     FILE: duration 12.340 s, speech ratio 0.412, 2 utterances
       0.420 2.180
@@ -26,16 +29,17 @@ import numpy as np
 from ser import audio, segment
 from ser.errors import InputError, cli_guard, report
 from ser.heap import retain_freed_memory
+from ser.listen import Listener, bandwidth
 from ser.vad import GMMVad
 
 COMMAND = "ser-segment"
 
 
-def segment_file(path: str, vad: GMMVad, min_silence: float = 0.5, min_utterance: float = 1.0,
-                 want_frames: bool = False) -> dict:
-    """Stream one file through VAD + segmenter; the JSON-ready result."""
+def segment_file(path: str, listener: Listener, min_silence: float = 0.5,
+                 min_utterance: float = 1.0, want_frames: bool = False) -> dict:
+    """Stream one file through the listener and segmenter; the JSON-ready result."""
     info = audio.info(path)
-    vs = vad.stream()
+    vs = listener.stream()
     seg = segment.StreamSegmenter(min_silence=min_silence, min_utterance=min_utterance)
     utts: list[segment.Utterance] = []
     frames: list[str] = []
@@ -85,7 +89,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="silence (s) that ends an utterance (default 0.5)")
     ap.add_argument("--min-utterance", type=float, default=1.0,
                     help="shortest utterance kept (s, default 1.0)")
-    ap.add_argument("--vad-model", help="VAD parameters (.npz; default: the shipped model)")
+    ap.add_argument("--vad-model", help="VAD parameters (.npz; default: the shipped model, "
+                    "or its narrow-band twin for band-limited files)")
+    ap.add_argument("--listen", choices=["wearer", "anyone"], default="wearer",
+                    help="speech of the microphone's wearer only (default), or of anyone")
     return ap
 
 
@@ -95,13 +102,26 @@ def main(argv: list[str] | None = None) -> int:
     retain_freed_memory()
     if args.min_silence <= 0 or args.min_utterance < 0:
         raise InputError("arguments", "--min-silence must be > 0 and --min-utterance >= 0")
-    vad = GMMVad.load(args.vad_model) if args.vad_model else GMMVad.default()
+    wearer = args.listen == "wearer"
+    listeners: dict[bool, Listener] = {}
+
+    def listener_for(narrow: bool) -> Listener:
+        if narrow not in listeners:
+            vad = GMMVad.load(args.vad_model) if args.vad_model else GMMVad.default(narrow)
+            listeners[narrow] = Listener(vad, wearer=wearer)
+        return listeners[narrow]
+
+    listener_for(False)  # a bad --vad-model fails before any file
     status = 0
     for path in args.files:
         try:
             with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", audio.ClippingWarning)
-                r = segment_file(path, vad, args.min_silence, args.min_utterance, args.frames)
+                warnings.simplefilter("always")
+                band = bandwidth.scan_file(path)
+                if band.narrow:
+                    report(COMMAND, f"warning: {bandwidth.notice(path, band)}")
+                r = segment_file(path, listener_for(band.narrow), args.min_silence,
+                                 args.min_utterance, args.frames)
             for w in caught:
                 report(COMMAND, f"warning: {w.message}")
         except InputError as exc:
