@@ -81,6 +81,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from ser import evaluate as ev  # noqa: E402
+from ser.errors import InputError, need_extra, report  # noqa: E402
 from ser.heap import retain_freed_memory  # noqa: E402
 
 CORPORA = ("ravdess", "emodb", "emovo")
@@ -610,6 +611,12 @@ def main(argv=None) -> int:
             raise SystemExit("protocols: errors wants --inputs RESULT.json ...")
         print(errors([Path(f) for f in args.inputs], [Path(f) for f in args.against], args.by))
         return 0
+    try:  # the protocols train: torch, PyYAML, scikit-learn
+        for module in ("torch", "yaml", "sklearn"):
+            need_extra(module, "train", "recipes/protocols.py")
+    except InputError as exc:
+        report("protocols", exc)
+        return 2
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     if args.protocol == "table":

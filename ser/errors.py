@@ -8,6 +8,7 @@ everything already computed has been written.
 from __future__ import annotations
 
 import functools
+import importlib
 import sys
 from collections.abc import Callable
 
@@ -23,6 +24,16 @@ class InputError(Exception):
 
 EXIT_INPUT_ERROR = 2
 EXIT_INTERRUPTED = 130
+
+
+def need_extra(module: str, extra: str, what: str):
+    """``module`` imported, or an InputError saying in one line which extra installs it
+    (the base install is the runtime; training, export and the baselines are extras)."""
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise InputError(module, f"not installed; {what} needs the [{extra}] extra: "
+                                 f"pip install 'squirrel-ser[{extra}]'") from None
 
 
 def report(command: str, error: BaseException) -> None:

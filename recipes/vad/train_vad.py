@@ -19,13 +19,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from bench import vad_testset as vt  # noqa: E402
 from ser import vad  # noqa: E402
+from ser.errors import InputError, need_extra, report  # noqa: E402
 
 
 def make_noise(kind: str, n: int, rng: np.random.Generator, babble_files: list[Path]):
@@ -148,6 +148,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="take the GMM pair from an earlier run with this config (the data "
                          "are regenerated identically) and only re-tune the decision")
     args = ap.parse_args(argv)
+    try:  # fitting the GMMs needs scikit-learn, the config PyYAML: the [train] extra
+        yaml = need_extra("yaml", "train", "recipes/vad/train_vad.py")
+        need_extra("sklearn", "train", "recipes/vad/train_vad.py")
+    except InputError as exc:
+        report("train_vad", exc)
+        return 2
     with open(args.config) as fh:
         cfg = yaml.safe_load(fh)
     if args.sessions:

@@ -16,8 +16,12 @@ import json
 import os
 import sys
 
-from ser.errors import cli_guard
+from ser import __version__
+from ser.errors import cli_guard, need_extra
 from ser.heap import retain_freed_memory
+
+#: what training imports beyond the runtime: the [train] extra
+TRAIN_MODULES = ("torch", "yaml", "sklearn")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -30,6 +34,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int,
                    help="override train.workers (processes training members side by side)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     return p
 
 
@@ -37,6 +42,8 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     retain_freed_memory()
+    for module in TRAIN_MODULES:
+        need_extra(module, "train", "ser-train")
     from ser import train
 
     overrides: dict = {}
