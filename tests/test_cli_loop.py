@@ -129,20 +129,24 @@ def test_corrupt_and_short_microphones(tmp_path):
     assert events[-1]["completed"] and events[-1]["children"]["c1"]["lost"]
 
 
-def test_no_plan_takes_a_safe_action_and_retries(tmp_path):
+def test_an_unsolvable_problem_stops_says_so_and_exits_1(tmp_path, capsys):
     domain, problem = default_files()
     text = problem.read_text().replace("(object_at toy3 toy3_wp)", "")
     unsolvable = tmp_path / "lost_toy.pddl"
     unsolvable.write_text(text)
     path = tmp_path / "noplan.jsonl"
     code = main(["--quiet", "--speed", "0", "--problem", str(unsolvable), "--log", str(path),
-                 "--mic", f"c1={EXAMPLES / 'c1.flac'}", "--max-time", "120"])
-    assert code == 1
+                 "--mic", f"c1={EXAMPLES / 'c1.flac'}"])
+    out = capsys.readouterr().out
+    assert code == 1 and "proved that no plan reaches the goal" in out
     events = read_events(path)
     no_plan = [e for e in events if e["type"] == "no_plan"]
-    assert len(no_plan) >= 2 and no_plan[0]["why"] == "unsolvable"
-    assert no_plan[0]["then"] == "fallback" and no_plan[0]["action"].startswith("(")
-    assert events[-1]["replans"].get("retry", 0) >= 1 and not events[-1]["completed"]
+    assert len(no_plan) == 1 and no_plan[0]["why"] == "unsolvable"
+    assert no_plan[0]["then"] == "stop"
+    stopped = [e for e in events if e["type"] == "stopped"]
+    assert len(stopped) == 1 and "proved" in stopped[0]["why"] and stopped[0]["t"] < 1.0
+    assert events[-1]["unsolvable"] and not events[-1]["completed"]
+    assert events[-1]["replans"].get("retry", 0) == 0
 
 
 @pytest.mark.parametrize("args, message", [

@@ -34,6 +34,7 @@ class ToyModel:
         self.arousal = dict(arousal or {"c1": 0.4, "c2": 0.8})
         self.work, self.cheer = work, cheer
         self.unsolvable = 0          # how many plan() calls to refuse
+        self.refusal = "timeout"     # and why (a proof, "unsolvable", stops the loop)
         self.calls = 0
 
     def initial_state(self):
@@ -86,7 +87,7 @@ class ToyModel:
         self.calls += 1
         if self.unsolvable > 0:
             self.unsolvable -= 1
-            raise NoPlan("unsolvable", "told to fail")
+            raise NoPlan(self.refusal, "told to fail")
         t = now
         for r in sorted(running, key=lambda s: s.end):
             self.apply(state, r, END)
@@ -211,9 +212,31 @@ def test_no_plan_takes_a_safe_action_then_retries():
     model.unsolvable = 1
     loop, log, summary = run(model)
     no_plan = types(log, "no_plan")
-    assert no_plan and no_plan[0]["then"] == "fallback" and no_plan[0]["why"] == "unsolvable"
+    assert no_plan and no_plan[0]["then"] == "fallback" and no_plan[0]["why"] == "timeout"
     assert types(log, "dispatch")[0]["action"].startswith("(cheer")
     assert summary["replans"]["retry"] == 1 and summary["completed"]
+
+
+def test_timeouts_back_off_even_with_a_safe_action_to_take():
+    model = ToyModel()
+    model.unsolvable = 3
+    loop, log, summary = run(model, retry=20.0)
+    retries = [e["retry_at"] for e in types(log, "no_plan")]
+    assert retries == [20.0, 60.0, 140.0]  # 20, then 2x, then 4x: not one per cheer
+    assert summary["completed"]
+
+
+def test_a_proof_that_no_plan_exists_stops_the_loop():
+    model = ToyModel()
+    model.unsolvable = 1
+    model.refusal = "unsolvable"
+    loop, log, summary = run(model)
+    (no_plan,) = types(log, "no_plan")
+    assert no_plan["why"] == "unsolvable" and no_plan["then"] == "stop"
+    (stopped,) = types(log, "stopped")
+    assert "proved" in stopped["why"] and stopped["t"] == 0.0
+    assert summary["unsolvable"] and not summary["completed"] and model.calls == 1
+    assert not types(log, "dispatch") and "retry" not in summary["replans"]
 
 
 def test_no_plan_and_no_safe_action_waits_and_retries():

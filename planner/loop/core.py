@@ -14,7 +14,9 @@ the believed state with the actions still running, when
 - ``retry``: the last attempt found no plan.
 
 Everything goes to the event log as it happens; :meth:`Loop.run` ends when the
-goal holds and nothing is running, at ``max_time``, or on Ctrl-C / SIGTERM
+goal holds and nothing is running, when the planner has proved that no plan
+reaches the goal from the believed state (retrying cannot change a proof; only a
+timeout is retried), at ``max_time``, or on Ctrl-C / SIGTERM
 (a KeyboardInterrupt, or ``should_stop()`` turning true: a signal handler
 that only sets a flag, which the loop checks between happenings, cannot be
 swallowed the way an exception raised at an arbitrary point in library code
@@ -81,6 +83,7 @@ class Loop:
         self.sensor_cpu = 0.0              # CPU seconds inside the sensors (e.g. recognisers)
         self.completed_at: float | None = None
         self.interrupted = False
+        self.unsolvable_at: float | None = None  # when the planner proved there is no plan
         self.dispatched = 0
         self.failed = 0
         self._retry_at: float | None = None
@@ -137,6 +140,10 @@ class Loop:
             while self.completed_at is None:
                 if self.should_stop():
                     raise KeyboardInterrupt
+                if self.unsolvable_at is not None:
+                    self.log.emit(self.now, "stopped", why="the planner proved that no plan "
+                                  f"reaches the goal from the state at {self.unsolvable_at:g} s")
+                    break
                 t_next = self._next_time()
                 if t_next is None or t_next > self.config.max_time:
                     self.log.emit(self.now, "stopped", why="nothing left to do"
@@ -184,6 +191,7 @@ class Loop:
             "completed": self.completed_at is not None,
             "completion_time": self.completed_at,
             "interrupted": self.interrupted,
+            "unsolvable": self.unsolvable_at is not None,
             "replans": dict(sorted(self.replans.items())),
             "replan_count": sum(v for k, v in self.replans.items() if k != "initial"),
             "plan_versions": self.version,
@@ -366,7 +374,11 @@ class Loop:
         lag = result.compute_s * self.clock.speed if self.clock.wall else 0.0
         if lag and steps:
             steps = [s.shifted(lag) for s in steps]
-        if result.kind != "plan":
+        if result.kind == "unsolvable":
+            self.unsolvable_at = t
+            self.log.emit(t, "no_plan", why=result.no_plan_reason, then="stop", action=None,
+                          retry_at=None)
+        elif result.kind != "plan":
             self.log.emit(t, "no_plan", why=result.no_plan_reason, then=result.kind,
                           action=steps[0].label if steps else None, retry_at=result.retry_at)
         self._retry_at = result.retry_at

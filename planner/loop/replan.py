@@ -4,7 +4,10 @@ A new plan starts from the believed state at the current time, with the
 actions still running handed to the planner (their end effects are still to
 come). If the planner finds nothing, the robot does something safe: the first
 applicable safe social action the model offers, or it waits; either way it
-tries again later, waiting twice as long after each failure in a row.
+tries again later, waiting twice as long after each failure in a row. That is
+for a planner that ran out of time: when it has proved that no plan exists from
+the current state (reason ``unsolvable``), retrying cannot help, so the result
+says ``unsolvable`` and the loop stops.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ from planner.loop.model import Model, NoPlan, Step, WorldState
 
 @dataclass
 class ReplanResult:
-    """``kind``: ``plan`` (a real plan), ``fallback`` (one safe action) or ``wait``."""
+    """``kind``: ``plan`` (a real plan), ``fallback`` (one safe action), ``wait``, or
+    ``unsolvable`` (the planner proved that no plan exists: stop)."""
 
     kind: str
     steps: list[Step]
@@ -52,12 +56,15 @@ class Replanner:
         except NoPlan as exc:
             reason = exc.reason
             self.last_cpu = time.process_time() - cpu0
+        if reason == "unsolvable":
+            return ReplanResult("unsolvable", [], time.perf_counter() - started,
+                                no_plan_reason=reason)
         # wait longer after each failure in a row (retry, 2x, 4x, ... up to max_backoff x)
         wait = self.retry * min(self.max_backoff, 2 ** self.failures_in_a_row)
         self.failures_in_a_row += 1
         busy_until = max((r.end for r in running), default=now)
         for step in self.model.safe_steps(state, max(now, busy_until)):
             return ReplanResult("fallback", [step], time.perf_counter() - started,
-                                no_plan_reason=reason, retry_at=step.end)
+                                no_plan_reason=reason, retry_at=max(step.end, now + wait))
         return ReplanResult("wait", [], time.perf_counter() - started,
                             no_plan_reason=reason, retry_at=max(now, busy_until) + wait)

@@ -140,6 +140,9 @@ def print_summary(summary: dict, out=None) -> None:
           f"actions dispatched {summary['dispatched']}, failed {summary['failed']}", file=out)
     if summary["completed"]:
         print(f"task completed at {summary['completion_time']:.3f} s", file=out)
+    elif summary.get("unsolvable"):
+        print("task not completed: the planner proved that no plan reaches the goal "
+              "(see the log's no_plan event)", file=out)
     else:
         print("task not completed" + (" (interrupted)" if summary["interrupted"] else ""),
               file=out)
