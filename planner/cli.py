@@ -14,6 +14,7 @@ import json
 import sys
 import time
 
+from . import __version__
 from .errors import EXIT_INTERRUPTED, guard
 from .ground import ground
 from .pddl import load
@@ -34,12 +35,17 @@ def _emit(p, as_json: bool) -> None:
 
 @guard("pddl-plan")
 def plan_main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="pddl-plan", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(
+        prog="pddl-plan", description="Plan a PDDL 2.1 temporal problem: the best plan found "
+        "on stdout (IPC format), statistics and each improvement on stderr.",
+        epilog="exit status: 0 a plan was printed, 1 proved unsolvable, 2 bad input, "
+        "3 no plan within the time limit, 130 interrupted")
     ap.add_argument("domain")
     ap.add_argument("problem")
     ap.add_argument("--time-limit", type=float, default=60.0, help="seconds (default 60)")
     ap.add_argument("--first", action="store_true", help="stop at the first plan (no anytime improvement)")
     ap.add_argument("--json", action="store_true", help="print the plan as one JSON object")
+    ap.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
     domain, problem = load(args.domain, args.problem)

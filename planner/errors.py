@@ -14,6 +14,22 @@ EXIT_INPUT_ERROR = 2
 EXIT_INTERRUPTED = 130
 
 
+def read_source(path) -> str:
+    """A PDDL or plan file's text; a file that is not UTF-8 is a PDDLError naming the file,
+    line and column of the first bad byte (not a UnicodeDecodeError traceback)."""
+    from .pddl import PDDLError
+
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise PDDLError(str(path), line, column,
+                        f"not UTF-8 text (byte 0x{data[exc.start]:02x})") from None
+
+
 def report(command: str, error: object) -> None:
     text = str(error).splitlines()[0] if str(error) else type(error).__name__
     print(f"{command}: {text}", file=sys.stderr, flush=True)

@@ -36,6 +36,7 @@ import sys
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
+from planner import __version__
 from planner.pddl import PDDLError, ast, parse_domain, parse_problem
 
 TOLERANCE = 0.001  # like `validate -t 0.001`, the check for epsilon-0.001 planners; VAL defaults to 0.01
@@ -675,12 +676,11 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
 def validate_files(domain_path: str, problem_path: str, plan_path: str,
                    tolerance: float = TOLERANCE) -> Result:
     """Read the three files (PDDLError / OSError on bad input) and validate."""
-    with open(domain_path, encoding="utf-8") as f:
-        domain = parse_domain(f.read(), str(domain_path))
-    with open(problem_path, encoding="utf-8") as f:
-        problem = parse_problem(f.read(), str(problem_path), domain)
-    with open(plan_path, encoding="utf-8") as f:
-        steps = read_plan(f.read(), str(plan_path))
+    from planner.errors import read_source  # not UTF-8: a PDDLError naming file:line:col
+
+    domain = parse_domain(read_source(domain_path), str(domain_path))
+    problem = parse_problem(read_source(problem_path), str(problem_path), domain)
+    steps = read_plan(read_source(plan_path), str(plan_path))
     return validate(domain, problem, steps, tolerance)
 
 
@@ -692,6 +692,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("plan")
     parser.add_argument("--tolerance", type=float, default=TOLERANCE,
                         help="VAL's -t: slack of durations; events within tolerance/10 are simultaneous (default 0.001)")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.epilog = "exit status: 0 valid, 1 invalid, 2 bad input, 130 interrupted"
     args = parser.parse_args(argv)
     try:
         result = validate_files(args.domain, args.problem, args.plan, args.tolerance)

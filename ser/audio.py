@@ -175,7 +175,9 @@ def _open_error(p: str, exc: Exception) -> InputError:
     fmt = _MAGIC.get(head[:4])
     if fmt is not None:
         return InputError(p, f"truncated or corrupt {fmt} header ({msg})")
-    return InputError(p, f"not an audio file (format not recognised: {msg})")
+    if "not recognised" in msg.lower() or "unknown format" in msg.lower():
+        return InputError(p, "not an audio file (format not recognised)")
+    return InputError(p, f"not an audio file ({msg})")
 
 
 def _open(p: str) -> sf.SoundFile:

@@ -212,6 +212,20 @@ def build_model(domain: str | Path, problem: str | Path, time_limit: float = 1.0
                                 time_limit=time_limit)
 
 
+def _check_failures(model, specs: Sequence[FailureSpec]) -> None:
+    """Each ``--fail`` must name an action of the domain, or one ground action's label:
+    one that matches nothing would be silently ignored."""
+    index = getattr(getattr(model, "task", None), "action_index", None)
+    if not index or not specs:
+        return
+    names = {name.lower() for name, _ in index}
+    labels = {"(" + " ".join((name, *args)).lower() + ")" for name, args in index}
+    for spec in specs:
+        if spec.pattern not in names and spec.pattern not in labels:
+            raise InputError("--fail", f"{spec.pattern!r} is not an action of the domain "
+                                       f"(actions: {', '.join(sorted(names))})")
+
+
 def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
                 log: EventLog | None = None, failures: Sequence[str] = (),
                 config: LoopConfig | None = None, recognizer=None,
@@ -242,6 +256,7 @@ def run_session(model, mics: Mapping[str, str], *, speed: float = 1.0,
             specs.append(FailureSpec.parse(text))
         except ValueError as exc:
             raise InputError("--fail", str(exc)) from None
+    _check_failures(model, specs)
     others = []
     for child, path in sorted(observation_files.items()):
         try:

@@ -52,7 +52,7 @@ import numpy as np
 
 from ser import features
 from ser.anchor import LinearAnchor
-from ser.errors import InputError
+from ser.errors import InputError, npz_problem
 from ser.normalize import (
     Session,
     Stats,
@@ -217,7 +217,7 @@ class ArousalModel:
         except FileNotFoundError:
             raise InputError(path, "model file not found") from None
         except (ValueError, OSError, zipfile.BadZipFile) as exc:
-            raise InputError(path, f"not a readable .npz model ({exc})") from None
+            raise InputError(path, f"not a model file: {npz_problem(exc)}") from None
         if "format" not in arrays or str(arrays["format"]) not in FORMATS:
             raise InputError(path, f"not a {FORMAT} model")
         try:

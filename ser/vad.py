@@ -54,7 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from ser.audio import SR
-from ser.errors import InputError
+from ser.errors import InputError, npz_problem
 
 FRAME_SECONDS = 0.02
 FRAME = int(SR * FRAME_SECONDS)  # 320 samples
@@ -428,7 +428,7 @@ class GMMVad:
         try:
             z = np.load(p, allow_pickle=False)
         except (OSError, ValueError) as exc:
-            raise InputError(p, f"not a VAD model file ({exc})") from None
+            raise InputError(p, f"not a VAD model file: {npz_problem(exc)}") from None
         with z:
             try:
                 names = [str(s) for s in z["feature_names"]]

@@ -83,7 +83,7 @@ def _bad_files(tmp_path):
 def test_bad_inputs_are_one_line_each_and_the_rest_still_runs(capsys, clip, tmp_path):
     bad = [str(tmp_path / name) for name in _bad_files(tmp_path)]
     code, out, err = _run(capsys, bad[0], clip, *bad[1:], "--json")
-    assert code == 1
+    assert code == 2  # the convention of every command: some input was unusable
     objs = [json.loads(line) for line in out.strip().splitlines()]
     assert len(objs) == len(bad) + 1
     good = [o for o in objs if "error" not in o]

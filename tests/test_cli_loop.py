@@ -154,6 +154,8 @@ def test_an_unsolvable_problem_stops_says_so_and_exits_1(tmp_path, capsys):
     (["--mic", "c1"], "CHILD=FILE"),
     (["--mic", f"kenny={EXAMPLES / 'c1.flac'}"], "not a child"),
     (["--demo", "--fail", "classify"], "ACTION@TIME"),
+    (["--demo", "--fail", "nosuch@30"], "'nosuch' is not an action of the domain"),
+    (["--demo", "--fail", "(classify kenny nosuch)@30"], "is not an action of the domain"),
     (["--demo", "--keep-offset", "1"], "--keep-offset"),
     (["--demo", "--keep-offset", "-0.5"], "--keep-offset"),
 ])

@@ -79,7 +79,8 @@ def test_bad_files_one_line_each_others_still_processed(capsys, tmp_path, speech
     sf.write(tmp_path / "silent.wav", np.zeros(32000, np.float32), 16000)
     clipped = np.clip(np.sin(np.arange(32000) / 5.0) * 3, -1, 1).astype(np.float32)
     sf.write(tmp_path / "clipped.wav", clipped, 16000)
-    bad = ["missing.wav", "empty.wav", "text.wav", "one.wav", "nan.wav", "."]
+    (tmp_path / "no_audio").mkdir()
+    bad = ["missing.wav", "empty.wav", "text.wav", "one.wav", "nan.wav", "no_audio"]
     args = [tmp_path / b for b in bad] + [speech_file, tmp_path / "silent.wav",
                                           tmp_path / "clipped.wav"]
     code, out, err = run(capsys, "--json", *args)

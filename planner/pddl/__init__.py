@@ -9,8 +9,8 @@ __all__ = ["PDDLError", "ast", "parse_domain", "parse_problem", "load"]
 
 def load(domain_path, problem_path):
     """Read and parse a domain and a problem file (checked against each other)."""
-    with open(domain_path, encoding="utf-8") as f:
-        domain = parse_domain(f.read(), str(domain_path))
-    with open(problem_path, encoding="utf-8") as f:
-        problem = parse_problem(f.read(), str(problem_path), domain)
+    from planner.errors import read_source  # not UTF-8: a PDDLError naming file:line:col
+
+    domain = parse_domain(read_source(domain_path), str(domain_path))
+    problem = parse_problem(read_source(problem_path), str(problem_path), domain)
     return domain, problem

@@ -15,12 +15,14 @@ import argparse
 import json
 import sys
 
+from ser.cli.common import add_common
 from ser.errors import EXIT_INPUT_ERROR, cli_guard
 from ser.heap import retain_freed_memory
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ser-eval", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="ser-eval", description="UA, WA, macro-F1, confusion "
+                                "matrix and per-corpus breakdown of a model on a manifest.")
     p.add_argument("manifest", help="utterance manifest (.jsonl or .csv)")
     p.add_argument("--model", help="exported model .npz (default: the shipped model)")
     p.add_argument("--adapt", choices=("none", "speaker"), default=None,
@@ -31,6 +33,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--data-root", help="folder that relative manifest paths start from")
     p.add_argument("--cache", help="feature cache folder (default $SER_CACHE or ~/.cache/ser)")
+    add_common(p)
     return p
 
 

@@ -10,17 +10,18 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ser import __version__
+from ser.cli.common import add_common
 from ser.errors import InputError, cli_guard
 
 COMMAND = "ser-export"
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=COMMAND, description=__doc__.splitlines()[0].split(": ", 1)[1])
+    p = argparse.ArgumentParser(prog=COMMAND, description="Write an exported model's networks "
+                                "as ONNX (needs the [onnx] extra).")
     p.add_argument("model", nargs="?", help="exported model (.npz; default: the shipped model)")
     p.add_argument("--onnx", required=True, metavar="OUT.onnx", help="write the ONNX graph here")
-    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    add_common(p)
     return p
 
 

@@ -15,10 +15,11 @@ import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-from ser.errors import InputError, cli_guard, report
+from ser.cli.common import AUDIO_SUFFIXES, add_common, check_plot_path, expand_paths
+from ser.errors import EXIT_INPUT_ERROR, InputError, cli_guard, report
 from ser.heap import retain_freed_memory
 
-AUDIO_SUFFIXES = {".wav", ".flac", ".ogg", ".oga", ".aif", ".aiff", ".au", ".w64", ".caf", ".mp3"}
+__all__ = ["AUDIO_SUFFIXES", "expand_paths", "main"]
 COMMAND = "ser-infer"
 #: The chain's matrix products are small: one BLAS thread is faster than a spinning pool
 #: (set before numpy is first imported; a user's own setting wins).
@@ -49,27 +50,13 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
         "statistics carry over from file to file, in the order given (default: each file "
         "starts afresh)",
     )
+    add_common(parser)
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be at least 1")
     if args.one_stream and args.jobs > 1:
         parser.error("--one-stream reads the files in order: it cannot use --jobs")
     return args
-
-
-def expand_paths(paths: list[str]) -> Iterator[str]:
-    """Files as given; folders walked (sorted) for audio files by suffix."""
-    for raw in paths:
-        path = Path(raw)
-        if path.is_dir():
-            found = sorted(
-                p for p in path.rglob("*") if p.is_file() and p.suffix.lower() in AUDIO_SUFFIXES
-            )
-            if not found:
-                yield str(path)  # reported as an error: a folder with no audio
-            yield from (str(p) for p in found)
-        else:
-            yield raw
 
 
 def _format_table(result) -> str:
@@ -93,10 +80,16 @@ def _format_csv_rows(result) -> list[str]:
 _WORKER = None
 
 
-def _init_worker(model: str | None) -> None:
+def _init_worker(model: str | None, in_pool: bool = False) -> None:
     global _WORKER
     from ser.recognize import Recognizer
 
+    if in_pool:  # a worker process: its warnings one line each, like the command's
+        import warnings
+
+        from ser.errors import one_line_warnings
+
+        warnings.showwarning = one_line_warnings(COMMAND)
     _WORKER = Recognizer(model) if model else Recognizer.from_pretrained()
 
 
@@ -120,7 +113,7 @@ def _results(paths: list[str], args: argparse.Namespace) -> Iterator[tuple[str, 
         return
     import multiprocessing as mp
 
-    with mp.get_context("spawn").Pool(args.jobs, _init_worker, (args.model,)) as pool:
+    with mp.get_context("spawn").Pool(args.jobs, _init_worker, (args.model, True)) as pool:
         yield from pool.imap(_work, jobs)
 
 
@@ -133,6 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     paths = list(expand_paths(args.paths))
     if args.plot and len(paths) != 1:
         raise InputError(args.plot, "--plot takes exactly one input file")
+    check_plot_path(args.plot)
     if args.model and not Path(args.model).is_file():
         raise InputError(args.model, "model file not found")
     progress = None
@@ -166,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
             plot_arousal(result, args.plot)
     if progress is not None:
         progress.close()
-    return 1 if failures else 0
+    return EXIT_INPUT_ERROR if failures else 0
 
 
 if __name__ == "__main__":

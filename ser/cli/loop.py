@@ -22,6 +22,7 @@ import signal  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from ser.cli.common import add_common, check_plot_path  # noqa: E402
 from ser.errors import EXIT_INTERRUPTED, InputError, cli_guard  # noqa: E402
 from ser.heap import retain_freed_memory  # noqa: E402
 
@@ -71,6 +72,8 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
     parser.add_argument("--timing", action="store_true",
                         help="add wall-clock planner times to the log (no longer reproducible)")
+    add_common(parser, "exit status: 0 task completed, 1 not completed (the planner proved "
+                       "that no plan exists, or --max-time), 2 bad input, 130 interrupted")
     args = parser.parse_args(argv)
     if args.speed is None:
         args.speed = 0.0 if args.demo else 1.0
@@ -164,6 +167,7 @@ class _StopFlag:
 @cli_guard(COMMAND)
 def main(argv: list[str] | None = None) -> int:
     args = _parse_args(argv)
+    check_plot_path(args.plot)
     retain_freed_memory()
     from planner.ground import GroundingError
     from planner.loop import EventLog, LoopConfig

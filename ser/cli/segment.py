@@ -1,4 +1,4 @@
-"""``ser-segment FILE... [--json] [--frames]``: utterances found by the GMM VAD.
+"""``ser-segment FILE_OR_DIR... [--json] [--frames]``: utterances found by the GMM VAD.
 
 Each file is streamed block by block (memory flat in file length) through
 the VAD and the segmenter.  Text output per file::
@@ -10,8 +10,8 @@ the VAD and the segmenter.  Text output per file::
 ``--json`` prints one object per file per line:
 ``{"file", "duration", "utterances": [{"start", "end"}], "speech_ratio"}``;
 ``--frames`` adds the 20 ms decisions as a string of 0 and 1 (``"frames"``).
-A bad file gets one line on stderr; the other files are still processed and
-the exit status is 2.
+Folders are walked for audio files, as ``ser-infer`` does. A bad file gets one
+line on stderr; the other files are still processed and the exit status is 2.
 """
 
 from __future__ import annotations
@@ -24,7 +24,8 @@ import warnings
 import numpy as np
 
 from ser import audio, segment
-from ser.errors import InputError, cli_guard, report
+from ser.cli.common import add_common, expand_paths
+from ser.errors import EXIT_INPUT_ERROR, InputError, cli_guard, report
 from ser.heap import retain_freed_memory
 from ser.vad import GMMVad
 
@@ -77,7 +78,7 @@ def format_text(r: dict) -> str:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=COMMAND, description="Find utterances in audio files "
                                  "with the GMM voice-activity detector.")
-    ap.add_argument("files", nargs="+", metavar="FILE")
+    ap.add_argument("files", nargs="+", metavar="FILE_OR_DIR", help="audio files or folders")
     ap.add_argument("--json", action="store_true", help="one JSON object per file per line")
     ap.add_argument("--frames", action="store_true",
                     help="add the 20 ms speech/non-speech decisions as a 0/1 string")
@@ -86,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--min-utterance", type=float, default=1.0,
                     help="shortest utterance kept (s, default 1.0)")
     ap.add_argument("--vad-model", help="VAD parameters (.npz; default: the shipped model)")
+    add_common(ap)
     return ap
 
 
@@ -97,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
         raise InputError("arguments", "--min-silence must be > 0 and --min-utterance >= 0")
     vad = GMMVad.load(args.vad_model) if args.vad_model else GMMVad.default()
     status = 0
-    for path in args.files:
+    for path in list(expand_paths(args.files)):  # an empty path fails before any work
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", audio.ClippingWarning)
@@ -106,11 +108,11 @@ def main(argv: list[str] | None = None) -> int:
                 report(COMMAND, f"warning: {w.message}")
         except InputError as exc:
             report(COMMAND, exc)
-            status = 2
+            status = EXIT_INPUT_ERROR
             continue
         except OSError as exc:
             report(COMMAND, f"{path}: {exc.strerror or exc}")
-            status = 2
+            status = EXIT_INPUT_ERROR
             continue
         print(json.dumps(r) if args.json else format_text(r), flush=True)
     return status

@@ -16,7 +16,7 @@ import json
 import os
 import sys
 
-from ser import __version__
+from ser.cli.common import add_common
 from ser.errors import cli_guard, need_extra
 from ser.heap import retain_freed_memory
 
@@ -25,7 +25,8 @@ TRAIN_MODULES = ("torch", "yaml", "sklearn")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ser-train", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="ser-train", description="Train the multi-task LSTM "
+                                "from a recipe's config and export it (needs the [train] extra).")
     p.add_argument("config", help="YAML training configuration (see recipes/*/train.yaml)")
     p.add_argument("--output", help="override the config's output folder")
     p.add_argument("--epochs", type=int, help="override train.epochs")
@@ -34,7 +35,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int,
                    help="override train.workers (processes training members side by side)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    add_common(p)
     return p
 
 
