@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ser.errors import InputError
+
 CLASSES = ("low", "high")
 
 
@@ -155,9 +157,55 @@ def format_report(result: dict) -> str:
 @dataclass
 class Evaluation:
     result: dict
-    failures: list[str] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)  # files there but unreadable
     skipped_unlabelled: int = 0
     grouped_by_corpus: int = 0  # rows without a speaker, normalised with their corpus
+    missing: list[Path] = field(default_factory=list)  # files not found where the rows point
+    labelled: int = 0  # rows with a high/low label
+    in_training: int = 0  # of the scored files, how many the model was trained on
+    training_manifests: list[str] = field(default_factory=list)  # which manifests say so
+
+
+def training_files(config: dict, data_root: str | Path | None = None) -> dict[str, set | None]:
+    """The files a model was trained on, per manifest its config names
+    (``training.config.data.train``, relative to the repository where ser-train ran), as
+    resolved paths; None for a manifest that is not here (its name still says which
+    corpus the model knows)."""
+    from ser import manifest as mf
+
+    data = ((config.get("training") or {}).get("config") or {}).get("data") or {}
+    excluded = {str(s) for s in data.get("exclude_speakers") or []}
+    table: dict[str, set | None] = {}
+    for name in data.get("train") or []:
+        path = Path(name) if Path(name).is_absolute() else mf.REPO_ROOT / name
+        try:
+            rows = mf.read(path, require=("path",), strict=False)
+        except InputError:
+            table[str(name)] = None
+            continue
+        root = data_root or data.get("data_root")
+        table[str(name)] = {str(p.resolve()) for r, p in
+                            zip(rows, mf.resolve_all(rows, path, root), strict=True)
+                            if str(r.get("speaker")) not in excluded}
+    return table
+
+
+def in_training(config: dict, scored: set[str], manifest: str | Path,
+                data_root: str | Path | None = None) -> tuple[int, list[str]]:
+    """How many of the ``scored`` files (resolved paths) the model was trained on, and
+    the training manifests that hold them (or, where those are not here, the one of the
+    same name as ``manifest``: then all its files are counted)."""
+    seen: set[str] = set()
+    sources = []
+    for name, files in training_files(config, data_root).items():
+        if files is None:
+            if Path(name).stem == Path(manifest).stem:
+                seen |= scored
+                sources.append(name)
+        elif files & scored:
+            seen |= files & scored
+            sources.append(name)
+    return len(seen), sources
 
 
 def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
@@ -172,15 +220,25 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
         raise ValueError(f"adapt must be none or speaker, not {adapt!r}")
     model = model if model is not None else ArousalModel.load()
     rows = mf.read(manifest, require=("path", "arousal"), strict=False)
+    if not rows:
+        raise InputError(manifest, "empty manifest: no rows to score")
     labelled = [r for r in rows if r.get("arousal") in CLASSES]
+    if not labelled:
+        raise InputError(manifest, "no row has an arousal label high or low: nothing to score")
     skipped = len(rows) - len(labelled)
+    n_labelled = len(labelled)
     paths = mf.resolve_all(labelled, manifest, data_root)
+    found = [i for i, p in enumerate(paths) if p.exists()]
+    missing = [p for p in paths if not p.exists()]
+    labelled, paths = [labelled[i] for i in found], [paths[i] for i in found]
     cache = cache if cache is not None else FeatureCache()
     feats, errors = cache.get(paths, name=Path(manifest).stem, progress=progress)
     failures = [e for e in errors if e is not None]
     keep = [i for i, f in enumerate(feats) if f is not None]
     feats = [feats[i] for i in keep]
     labelled = [labelled[i] for i in keep]
+    overlap, sources = in_training(getattr(model, "config", {}),
+                                   {str(paths[i].resolve()) for i in keep}, manifest, data_root)
     corpora = [r.get("corpus") or Path(manifest).stem for r in labelled]
     no_speaker = 0
     heard = None
@@ -196,4 +254,5 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
     p_high = model.p_high(feats, stats, heard) if feats else np.zeros(0)
     y = [CLASSES.index(r["arousal"]) for r in labelled]
     result = report(y, p_high, corpora)
-    return Evaluation(result, failures, skipped, no_speaker)
+    return Evaluation(result, failures, skipped, no_speaker, missing, n_labelled, overlap,
+                      sources)

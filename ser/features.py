@@ -439,7 +439,8 @@ class FeatureCache:
                 errors.append(None)
             except Exception as exc:  # noqa: BLE001 (reported per file, never silently)
                 feats.append(None)
-                errors.append(f"{p}: {exc}")
+                # an InputError names the file already; anything else gets its name here
+                errors.append(str(exc) if str(exc).startswith(str(p)) else f"{p}: {exc}")
         lengths = [0 if f is None else len(f) for f in feats]
         offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         good = [f for f in feats if f is not None]

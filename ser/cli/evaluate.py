@@ -6,17 +6,21 @@ MANIFEST is JSON Lines or CSV with at least ``path`` and ``arousal``
 speaker's files with that speaker's statistics (unsupervised; rows without a
 speaker with their corpus's); ``none`` uses the model's global statistics.
 Unreadable files are reported on stderr and skipped; the exit status is then
-non-zero.
+2. Files not found are counted in one line, with the hint where relative paths
+start from. An empty manifest, or one where no file could be read, is an error
+(nothing is scored, no JSON written). When the model was trained on the
+manifest's files, a warning says so: such scores are not held-out.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from ser.cli.common import add_common
-from ser.errors import EXIT_INPUT_ERROR, cli_guard
+from ser.errors import EXIT_INPUT_ERROR, InputError, cli_guard
 from ser.heap import retain_freed_memory
 
 
@@ -37,6 +41,27 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _finite(value):
+    """The value with NaN / infinity as None, so that ``--json`` is JSON (a corpus with
+    one class has no UA; JSON has no NaN)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
+def _missing_line(result, manifest: str) -> str:
+    from ser.manifest import DATA_ROOT_ENV, DEFAULT_DATA_ROOT
+
+    first = result.missing[0]
+    return (f"ser-eval: {manifest}: {len(result.missing)} of {result.labelled} files not found "
+            f"(the first: {first}); relative paths start from --data-root DIR or "
+            f"${DATA_ROOT_ENV} (default {DEFAULT_DATA_ROOT})")
+
+
 @cli_guard("ser-eval")
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
@@ -53,6 +78,15 @@ def main(argv: list[str] | None = None) -> int:
                                cache=FeatureCache(args.cache), progress=sys.stderr.isatty())
     for failure in result.failures:
         print(f"ser-eval: {failure}", file=sys.stderr)
+    if result.missing:
+        print(_missing_line(result, args.manifest), file=sys.stderr)
+    if result.result["n"] == 0:
+        raise InputError(args.manifest, f"none of its {result.labelled} labelled files could "
+                                        "be read: nothing to score")
+    if result.in_training:
+        print(f"ser-eval: warning: {result.in_training} of {result.result['n']} files are in "
+              f"the model's training data ({', '.join(result.training_manifests)}): these "
+              "scores are not held-out", file=sys.stderr)
     r = result.result
     if args.json:
         keep = ("ua", "wa", "f1", "n", "ece", "confusion")
@@ -61,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
         out.update(adapt=adapt, keep_offset=model.keep_offset, failed=len(result.failures),
                    skipped_unlabelled=result.skipped_unlabelled,
                    grouped_by_corpus=result.grouped_by_corpus)
-        print(json.dumps(out))
+        out["in_training"] = result.in_training
+        print(json.dumps(_finite(out), allow_nan=False))
     else:
         print(f"model: {model.source}  adapt: {adapt}"
               + (f"  keep offset: {model.keep_offset:g}" if model.keep_offset else ""))
@@ -71,8 +106,9 @@ def main(argv: list[str] | None = None) -> int:
         if result.grouped_by_corpus:
             print(f"{result.grouped_by_corpus} rows without a speaker were normalised with "
                   "their corpus's statistics")
-    if result.failures:
-        print(f"ser-eval: {len(result.failures)} file(s) could not be read", file=sys.stderr)
+    if result.failures or result.missing:
+        print(f"ser-eval: {len(result.failures) + len(result.missing)} file(s) could not be "
+              "read", file=sys.stderr)
         return EXIT_INPUT_ERROR
     return 0
 
