@@ -19,12 +19,22 @@ def plot_arousal(result, out_path: str, threshold: float = 0.5) -> None:
         ax.axvspan(u.start, u.end, color=color, alpha=0.12, linewidth=0)
         ax.hlines(u.p_high, u.start, u.end, colors=color, linewidth=2.5)
     ax.axhline(threshold, color="grey", linestyle="--", linewidth=0.8)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    legend = [Line2D([], [], color="tab:red", linewidth=2.5),
+              Line2D([], [], color="tab:blue", linewidth=2.5),
+              Patch(color="0.5", alpha=0.25, linewidth=0),
+              Line2D([], [], color="grey", linestyle="--", linewidth=0.8)]
+    ax.legend(legend, ["p(high), utterance judged high", "p(high), utterance judged low",
+                       "utterance (VAD)", f"decision threshold {threshold:g}"],
+              loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=4, fontsize=8, frameon=False)
     ax.set_xlim(0, max(result.duration, 1e-3))
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("p(high arousal)")
     s = result.summary()
-    ax.set_title(
+    fig.suptitle(
         f"{result.file}: {s['utterances']} utterances, "
         f"high {s['high_pct']:.0f}%, low {s['low_pct']:.0f}%",
         fontsize=9,

@@ -13,6 +13,10 @@ from collections import defaultdict
 from pathlib import Path
 
 PAD = ("pleasure", "arousal", "dominance")
+#: one colour per replan reason, explained once in a legend: replans come in bursts
+#: (seven in the demo's first 45 s), where a text label on each line piles up unreadably
+REPLAN_COLOURS = {"arousal_deviation": "magenta", "conditions": "black",
+                  "action_failed": "red", "retry": "0.55", "goal_changed": "tab:cyan"}
 
 
 def series(events: list[dict]) -> dict[str, dict[str, list[tuple[float, float]]]]:
@@ -81,7 +85,8 @@ def plot_timeline(events: list[dict], path: str | Path, title: str = "") -> Path
         ax.set_ylim(-1.05, 1.05)
         ax.set_ylabel(fluent)
         for r in replans:
-            ax.axvline(r["t"], color="k", ls="--", lw=0.7, alpha=0.6)
+            ax.axvline(r["t"], color=REPLAN_COLOURS.get(r["reason"], "k"), ls="--", lw=0.9,
+                       alpha=0.8)
     for i, child in enumerate(children):
         obs = [e for e in events if e["type"] == "observation" and e.get("child") == child
                and e.get("fluent") == "arousal"]
@@ -102,16 +107,25 @@ def plot_timeline(events: list[dict], path: str | Path, title: str = "") -> Path
     axes[3].set_yticks(range(len(rows)), list(rows), fontsize=8)
     axes[3].invert_yaxis()
     axes[3].set_xlabel("time (s, loop clock)")
+    counts: dict[str, int] = {}
     for r in replans:
-        axes[3].axvline(r["t"], color="k", ls="--", lw=0.7, alpha=0.6)
-        axes[0].annotate(r["reason"].replace("_", " "), (r["t"], 1.0), fontsize=6, rotation=90,
-                         va="top", ha="right", color="0.3")
+        axes[3].axvline(r["t"], color=REPLAN_COLOURS.get(r["reason"], "k"), ls="--", lw=0.9,
+                        alpha=0.8)
+        counts[r["reason"]] = counts.get(r["reason"], 0) + 1
+    if counts:
+        from matplotlib.lines import Line2D
+
+        handles = [Line2D([], [], color=REPLAN_COLOURS.get(reason, "k"), ls="--", lw=1.2)
+                   for reason in counts]
+        labels = [f"replan: {reason.replace('_', ' ')} ({n})" for reason, n in counts.items()]
+        axes[2].legend(handles, labels, loc="lower right", fontsize=8, framealpha=0.9)
     lost = [e for e in events if e["type"] == "stream_lost"]
     if lost:
         for ax in axes[:3]:
             ax.axvspan(0.0, max(e["t"] for e in lost), color="0.93", zorder=-1)
         axes[1].annotate("audio", (0.5, -0.95), fontsize=7, color="0.4")
-    fig.suptitle(title or "Pleasure, arousal, dominance per child; actions; replans (dashed)")
+    fig.suptitle(title or "Pleasure, arousal, dominance per child; actions; replans (dashed, "
+                 "coloured by reason)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
