@@ -4,13 +4,13 @@ Why it looks like this:
 
 * Long recordings must not fill memory, so everything is built on
   :func:`iter_blocks`, which reads the file with ``soundfile`` block by block,
-  mixes channels to mono and resamples with a stateful polyphase
-  windowed-sinc filter (:class:`Resampler`).  :func:`load` is the
-  concatenation of those blocks, so batch and streaming see the same samples,
-  bit for bit.
-* The runtime path may not import scipy, so the resampler is plain numpy:
-  a Kaiser-windowed sinc, tabulated per polyphase phase of the reduced ratio
-  ``up/down``; output sample ``n`` sits at input time ``n * down / up``.
+  mixes channels to mono and resamples with a stateful resampler
+  (:class:`Resampler`).  :func:`load` is the concatenation of those blocks, so
+  batch and streaming see the same samples, bit for bit.
+* The resampler is libsoxr's (python-soxr: numpy only, a 0.3 MB wheel). It
+  replaced a hand-written numpy Kaiser-windowed sinc, which it beats 18-60x on
+  CPU at the same or better rejection of aliases (``bench/bench_resample.py``;
+  ARCHITECTURE.md).
 * Bad files raise :class:`ser.errors.InputError` naming the file and the
   problem in one line.  A file that turns bad part-way (NaN samples, a
   corrupt frame) raises at that point, after the good blocks were yielded,
@@ -20,7 +20,6 @@ Why it looks like this:
 
 from __future__ import annotations
 
-import math
 import os
 import time
 import warnings
@@ -62,90 +61,38 @@ class AudioInfo:
 
 
 class Resampler:
-    """Stateful rational-ratio resampler (Kaiser-windowed sinc, polyphase).
+    """Stateful resampler to ``sr_out`` (libsoxr, "HQ" quality, through python-soxr).
 
-    ``push(x)`` returns every output sample whose filter support is complete;
-    ``flush()`` pads the end with zeros and returns the rest.  Feeding the
-    same signal in any chunking gives the same output bit for bit, because each
-    output sample is one row-wise dot product over the same inputs.
-    The output has ``ceil(n_in * up / down)`` samples in all.
+    ``push(x)`` returns the output samples ready so far; ``flush()`` returns the rest.
+    Feeding the same signal in any chunking gives the same output bit for bit, and
+    the output has ``n_in * sr_out / sr_in`` samples in all, rounded to the nearest
+    (the filter's delay is compensated). At the rate already wanted it passes samples through.
     """
 
-    def __init__(self, sr_in: int, sr_out: int = SR, zero_crossings: int = 12,
-                 rolloff: float = 0.94, beta: float = 8.0):
+    def __init__(self, sr_in: int, sr_out: int = SR):
         if sr_in <= 0 or sr_out <= 0:
             raise ValueError("sample rates must be positive")
-        g = math.gcd(int(sr_in), int(sr_out))
-        self.up, self.down = int(sr_out) // g, int(sr_in) // g
-        self.identity = self.up == self.down
-        self._n_in = 0  # input samples received
-        self._n_out = 0  # output samples emitted
-        self._buf = np.zeros(0, dtype=np.float64)
-        self._buf_start = 0  # absolute input index of _buf[0]
+        self.sr_in, self.sr_out = int(sr_in), int(sr_out)
+        self.identity = self.sr_in == self.sr_out
         self._flushed = False
-        if self.identity:
-            return
-        # cutoff as a fraction of the input Nyquist
-        cutoff = rolloff * min(1.0, self.up / self.down)
-        self.half = int(math.ceil(zero_crossings / cutoff))  # taps each side (input samples)
-        taps = np.arange(-self.half + 1, self.half + 1)  # k - floor(t) for k in support
-        phases = np.arange(self.up) / self.up  # frac(t) for each phase
-        dist = taps[None, :] - phases[:, None]  # k - t
-        window = np.kaiser(2 * self.half + 1, beta)
-        # evaluate the continuous Kaiser window at dist by interpolation
-        wgrid = np.arange(-self.half, self.half + 1)
-        win = np.interp(dist, wgrid, window, left=0.0, right=0.0)
-        self.table = cutoff * np.sinc(cutoff * dist) * win  # (up, 2*half)
-        self.table /= self.table.sum(axis=1, keepdims=True)  # unity DC gain per phase
+        if not self.identity:
+            import soxr  # lazy: 16 kHz input, the usual case, never needs it
 
-    def _emit(self, last_input: int, total: int | None = None) -> np.ndarray:
-        """Outputs whose support ends at or before input index ``last_input``."""
-        # output n needs inputs floor(t_n) - half + 1 .. floor(t_n) + half, with
-        # floor(t_n) = (n * down) // up; so floor(t_n) <= limit = last_input - half
-        limit = last_input - self.half
-        if limit < 0:
-            return np.zeros(0, dtype=np.float32)
-        n_end = -(-(limit + 1) * self.up // self.down)
-        if total is not None:
-            n_end = min(n_end, total)
-        out = []
-        src = np.concatenate([[0.0], self._buf])  # src[0]: zero before the signal start
-        offsets = np.arange(-self.half + 1, self.half + 1)
-        n0 = self._n_out
-        while n0 < n_end:
-            n1 = min(n_end, n0 + 8192)
-            n = np.arange(n0, n1, dtype=np.int64)
-            base = (n * self.down) // self.up
-            idx = np.maximum(base[:, None] + offsets[None, :] - self._buf_start, -1) + 1
-            rows = src[idx] * self.table[(n * self.down) % self.up]
-            out.append(rows.sum(axis=1).astype(np.float32))
-            n0 = n1
-        self._n_out = max(self._n_out, n_end)
-        # drop inputs no future output needs
-        keep_from = (self._n_out * self.down) // self.up - self.half + 1
-        drop = min(max(0, keep_from - self._buf_start), len(self._buf))
-        if drop:
-            self._buf = self._buf[drop:]
-            self._buf_start += drop
-        return np.concatenate(out) if out else np.zeros(0, dtype=np.float32)
+            self._stream = soxr.ResampleStream(self.sr_in, self.sr_out, 1, dtype="float32",
+                                               quality="HQ")
 
     def push(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, dtype=np.float32).reshape(-1)
+        x = np.ascontiguousarray(x, dtype=np.float32).reshape(-1)
         if self.identity:
-            self._n_in += len(x)
             return x.copy()
-        self._buf = np.concatenate([self._buf, x.astype(np.float64)])
-        self._n_in += len(x)
-        return self._emit(self._n_in - 1)
+        return self._stream.resample_chunk(x)
 
     def flush(self) -> np.ndarray:
         if self.identity or self._flushed:
             self._flushed = True
             return np.zeros(0, dtype=np.float32)
         self._flushed = True
-        self._buf = np.concatenate([self._buf, np.zeros(self.half + 1)])
-        total = -(-self._n_in * self.up // self.down)
-        return self._emit(self._n_in + self.half, total)
+        return self._stream.resample_chunk(np.zeros(0, np.float32), last=True)
 
 
 def resample(y: np.ndarray, sr_in: int, sr_out: int = SR) -> np.ndarray:

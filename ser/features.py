@@ -389,7 +389,9 @@ class FeatureCache:
         self.dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
 
     def key(self, paths: list[Path], variant: str = "clean") -> str:
-        h = hashlib.sha1(f"v{VERSION}:{variant}:{N_FEATURES}".encode())
+        # the resampler is part of what made the features (libsoxr since it replaced the
+        # hand-written one: files not at 16 kHz changed slightly)
+        h = hashlib.sha1(f"v{VERSION}:{variant}:{N_FEATURES}:soxr-hq".encode())
         for p in paths:
             try:
                 st = os.stat(p)

@@ -42,7 +42,7 @@ def test_any_rate_resampled_to_16k(tmp_path, sr):
     p = tmp_path / "x.wav"
     sf.write(p, y, sr, subtype="FLOAT")
     out = audio.load(p)
-    assert len(out) == -(-len(y) * 16000 // sr)
+    assert len(out) == (2 * len(y) * 16000 + sr) // (2 * sr)  # the nearest whole number
     ref = expected_16k(len(out))
     assert np.abs(out[200:-200] - ref[200:-200]).max() < 2e-3
 
