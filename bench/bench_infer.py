@@ -2,16 +2,18 @@
 
 Goals (issue 4), each a row of the table; exit status 1 when one is missed:
 - end-to-end real-time factor <= 0.005 on one core, one thread, 10-minute recording;
-- cold start: `ser-infer` on a 3 s file within 1.0 s wall clock, peak RSS < 400 MB;
+- cold start: `ser-infer` on a 3 s file within 0.5 s wall clock (issue 22; was 1.0),
+  peak RSS < 400 MB;
 - streaming latency: <= 20 ms of compute from the segmenter closing an utterance
   to its result (95th percentile and maximum reported);
 - memory flat in file length: a 2-hour file peaks within 20 MB of a 10-minute one.
 
 Recordings are built from real RAVDESS sentences (../shared/corpora) separated by
 0.3-3 s pauses, under a steady low noise floor and written to a temporary folder. `--quick` skips the
-2-hour file (memory row compares 10 with 30 minutes instead).
+2-hour file (memory row compares 10 with 30 minutes instead); `--cold-start` measures only
+the cold start (the `ser-infer` found on PATH: run it from a fresh venv's bin to time an install).
 
-    python bench/bench_infer.py [--quick] [--data-root ../shared/corpora]
+    python bench/bench_infer.py [--quick | --cold-start] [--data-root ../shared/corpora]
 """
 
 from __future__ import annotations
@@ -154,6 +156,7 @@ def main() -> int:
     ap.add_argument("--quick", action="store_true", help="30-minute instead of 2-hour memory file")
     ap.add_argument("--data-root", default=os.environ.get("SER_DATA_ROOT", REPO.parent / "shared" / "corpora"))
     ap.add_argument("--json", action="store_true", help="also print the rows as JSON")
+    ap.add_argument("--cold-start", action="store_true", help="only the cold start rows")
     args = ap.parse_args()
     corpus = Path(args.data_root) / "ravdess"
     if not corpus.is_dir():
@@ -162,26 +165,28 @@ def main() -> int:
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        ten = build_recording(corpus, 10, tmp / "ten.wav")
+        ten = build_recording(corpus, 0.5 if args.cold_start else 10, tmp / "ten.wav")
         three = tmp / "three.wav"
         y, _ = sf.read(ten, frames=3 * SR, dtype="float32")
         sf.write(three, y, SR)
 
-        rtf, rss_ten, load_s = bench_rtf(ten)
-        rows.append(("end-to-end RTF, 10 min, 1 core", f"{rtf:.5f}", "<= 0.005", rtf <= 0.005))
+        if not args.cold_start:
+            rtf, rss_ten, load_s = bench_rtf(ten)
+            rows.append(("end-to-end RTF, 10 min, 1 core", f"{rtf:.5f}", "<= 0.005", rtf <= 0.005))
         wall, rss = bench_cold_start(three)
-        rows.append(("cold start wall, 3 s file (s)", f"{wall:.3f}", "<= 1.0", wall <= 1.0))
+        rows.append(("cold start wall, 3 s file (s)", f"{wall:.3f}", "<= 0.5", wall <= 0.5))
         rows.append(("cold start peak RSS (MB)", f"{rss:.0f}", "< 400", rss < 400))
-        p95, worst, n = bench_latency(ten)
-        rows.append((f"stream latency p95, {n} utts (ms)", f"{p95:.1f}", "<= 20", p95 <= 20))
-        rows.append(("stream latency max (ms)", f"{worst:.1f}", "(info)", True))
-        long_minutes = 30 if args.quick else 120
-        long = build_recording(corpus, long_minutes, tmp / "long.wav", seed=1)
-        _, rss_long, _ = run_measured(pinned([sys.executable, "-c", PROBE, str(long)]), ONE_THREAD)
-        delta = rss_long - rss_ten
-        rows.append((f"peak RSS {long_minutes} min - 10 min (MB)", f"{delta:+.1f}", "<= 20",
-                     delta <= 20))
-        rows.append(("model + VAD load CPU (s)", f"{load_s:.3f}", "(info)", True))
+        if not args.cold_start:
+            p95, worst, n = bench_latency(ten)
+            rows.append((f"stream latency p95, {n} utts (ms)", f"{p95:.1f}", "<= 20", p95 <= 20))
+            rows.append(("stream latency max (ms)", f"{worst:.1f}", "(info)", True))
+            long_minutes = 30 if args.quick else 120
+            long = build_recording(corpus, long_minutes, tmp / "long.wav", seed=1)
+            _, rss_long, _ = run_measured(pinned([sys.executable, "-c", PROBE, str(long)]), ONE_THREAD)
+            delta = rss_long - rss_ten
+            rows.append((f"peak RSS {long_minutes} min - 10 min (MB)", f"{delta:+.1f}", "<= 20",
+                         delta <= 20))
+            rows.append(("model + VAD load CPU (s)", f"{load_s:.3f}", "(info)", True))
     width = max(len(r[0]) for r in rows)
     print(f"{'measure':<{width}}  {'value':>9}  {'goal':>8}  ok")
     for name, value, goal, ok in rows:

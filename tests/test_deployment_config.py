@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
+import pytest
 
-from ser.runtime import ArousalModel
-from ser.train import deployed_normalization
+yaml = pytest.importorskip("yaml", reason="the [train] extra (PyYAML) is not installed")
+pytest.importorskip("torch", reason="the [train] extra (torch) is not installed")
+
+from ser.runtime import ArousalModel  # noqa: E402
+from ser.train import deployed_normalization  # noqa: E402
 
 RECIPE = Path(__file__).resolve().parent.parent / "recipes" / "aggregate" / "train.yaml"
 
