@@ -190,20 +190,26 @@ def training_files(config: dict, data_root: str | Path | None = None) -> dict[st
     return table
 
 
-def in_training(config: dict, scored: set[str], manifest: str | Path,
+def in_training(config: dict, scored: dict[str, dict], manifest: str | Path,
                 data_root: str | Path | None = None) -> tuple[int, list[str]]:
-    """How many of the ``scored`` files (resolved paths) the model was trained on, and
-    the training manifests that hold them (or, where those are not here, the one of the
-    same name as ``manifest``: then all its files are counted)."""
+    """How many of the ``scored`` files (resolved path -> manifest row) the model was
+    trained on, and the training manifests that hold them. Where a training manifest is
+    not here (an installed package), its name stands for its corpus: rows of that
+    corpus (``corpus`` column, or the first folder of ``path``) or a manifest of that
+    name count as seen."""
     seen: set[str] = set()
     sources = []
     for name, files in training_files(config, data_root).items():
         if files is None:
-            if Path(name).stem == Path(manifest).stem:
-                seen |= scored
-                sources.append(name)
-        elif files & scored:
-            seen |= files & scored
+            corpus = Path(name).stem
+            hit = set(scored) if Path(manifest).stem == corpus else {
+                path for path, row in scored.items()
+                if corpus in (row.get("corpus"), Path(str(row.get("path", ""))).parts[0]
+                              if row.get("path") else None)}
+        else:
+            hit = files & set(scored)
+        if hit:
+            seen |= hit
             sources.append(name)
     return len(seen), sources
 
@@ -238,7 +244,8 @@ def evaluate_manifest(manifest: str | Path, model=None, adapt: str = "speaker",
     feats = [feats[i] for i in keep]
     labelled = [labelled[i] for i in keep]
     overlap, sources = in_training(getattr(model, "config", {}),
-                                   {str(paths[i].resolve()) for i in keep}, manifest, data_root)
+                                   {str(paths[i].resolve()): rows_kept for i, rows_kept in
+                                    zip(keep, labelled, strict=True)}, manifest, data_root)
     corpora = [r.get("corpus") or Path(manifest).stem for r in labelled]
     no_speaker = 0
     heard = None

@@ -87,8 +87,13 @@ def test_it_warns_when_the_files_are_the_models_training_data(corpora_root, tmp_
 
 def test_training_manifests_that_are_not_here_are_judged_by_name(tmp_path):
     config = {"training": {"config": {"data": {"train": ["data_manifests/nosuch.jsonl"]}}}}
-    scored = {"/x/a.wav", "/x/b.wav"}
+    scored = {"/x/a.wav": {"path": "a.wav"}, "/x/b.wav": {"path": "b.wav"}}
     assert ev.in_training(config, scored, tmp_path / "nosuch.jsonl") == (
         2, ["data_manifests/nosuch.jsonl"])
     assert ev.in_training(config, scored, tmp_path / "other.jsonl") == (0, [])
     assert ev.in_training({}, scored, tmp_path / "other.jsonl") == (0, [])
+    # by corpus: the corpus column, or the first folder of the row's path
+    scored = {"/x/a.wav": {"path": "nosuch/a.wav"}, "/x/b.wav": {"path": "b.wav"},
+              "/y/c.wav": {"path": "/abs/c.wav", "corpus": "nosuch"}}
+    assert ev.in_training(config, scored, tmp_path / "mine.csv") == (
+        2, ["data_manifests/nosuch.jsonl"])
