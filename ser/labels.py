@@ -127,6 +127,12 @@ CORPUS_EMOTIONS: dict[str, dict[str, str | None]] = {
         "an": "angry", "di": "disgust", "fe": "fearful", "ha": "happy",
         "sa": "sad", "su": "surprised",
     },
+    # the emotion folder's letter (01Neutral -> n); file names repeat it
+    "ased": {"n": "neutral", "f": "fearful", "h": "happy", "s": "sad", "a": "angry"},
+    # the file number's block of 100 (00001-00100 -> "0"). The README lists the blocks
+    # as neutral, joy, anger, sad, but in the public sample block 2 holds the sad
+    # scripts and block 3 the angry ones, and their pitch agrees (recipes/emotiontts)
+    "emotiontts": {"0": "neutral", "1": "happy", "2": "sad", "3": "angry"},
 }
 
 # Scores in [0, 1] (EmoDB: share of listeners who judged the file natural).
