@@ -13,7 +13,7 @@ import math
 from itertools import product
 
 from .pddl import ast
-from .task import Condition, Effect, GroundAction, Snap, Task, holds
+from .task import Condition, Effect, GroundAction, Snap, Task, fluents_of, holds
 
 _FALSE = object()  # a condition that can never hold
 
@@ -35,6 +35,8 @@ class _Grounder:
         self.fluent_funcs: set[str] = set()
         for a in domain.actions:
             self._scan_effects(a.effects)
+        for lit in problem.timed_literals:  # the world changes these: they are not static
+            self.fluent_preds.add(lit.atom.predicate)
         atoms = problem.init_atoms if init_atoms is None else init_atoms
         self.init_set = {(a.predicate, *a.args) for a in atoms}
         self.init_values = {(f.name, *f.args): v for f, v in problem.init_fluents.items()}
@@ -57,7 +59,7 @@ class _Grounder:
         for e in effects:
             if isinstance(e, ast.AtomEffect):
                 self.fluent_preds.add(e.atom.predicate)
-            elif isinstance(e, ast.NumericEffect):
+            elif isinstance(e, ast.NumericEffect | ast.ContinuousEffect):
                 self.fluent_funcs.add(e.fluent.name)
             elif isinstance(e, ast.TimedEffect):
                 self._scan_effects([e.effect])
@@ -119,7 +121,7 @@ class _Grounder:
         return v
 
     def condition(self, c: ast.Condition, b, parts, when: str, positive: bool = True) -> bool:
-        """Fill parts[when] = (pos, neg, num); False if statically false."""
+        """Fill parts[when] = (pos, neg, num, formulas); False if statically false."""
         key = ("c", id(c), when, positive, tuple(b.get(v) for v in self._free(c)))
         hit = self._memo.get(key)
         if hit is None:
@@ -129,40 +131,96 @@ class _Grounder:
         ok, got = hit
         if ok:
             for w, v in got.items():
-                slot = parts.setdefault(w, ([], [], []))
-                for i in range(3):
+                slot = parts.setdefault(w, ([], [], [], []))
+                for i in range(4):
                     slot[i].extend(v[i])
         return ok
 
     def _condition(self, c: ast.Condition, b, parts, when: str, positive: bool = True) -> bool:
-        if isinstance(c, ast.And):
-            if not positive:
-                raise GroundingError("negated conjunctions are not supported")
+        if isinstance(c, ast.And) and positive:
             return all(self.condition(p, b, parts, when) for p in c.parts)
         if isinstance(c, ast.Timed):
             return self.condition(c.condition, b, parts, c.when, positive)
         if isinstance(c, ast.Not):
             return self.condition(c.condition, b, parts, when, not positive)
+        if isinstance(c, ast.Quantified) and (c.kind == "forall") == positive and _has_timed(c.condition):
+            # a conjunction over the objects, which may hold 'at start'/'over all' parts
+            names = [p.name for p in c.parameters]
+            for combo in product(*[self._objects_of(p.types) for p in c.parameters]):
+                if not self.condition(c.condition, b | dict(zip(names, combo)), parts, when, positive):
+                    return False
+            return True
         if isinstance(c, ast.Atom):
             key = (c.predicate, *(b.get(x, x) for x in c.args))
             if c.predicate == "=":
                 return (key[1] == key[2]) == positive
             if c.predicate not in self.fluent_preds:
                 return (key in self.init_set) == positive
-            parts.setdefault(when, ([], [], []))[0 if positive else 1].append(self.atom_id(key))
+            parts.setdefault(when, ([], [], [], []))[0 if positive else 1].append(self.atom_id(key))
             return True
-        if isinstance(c, ast.Comparison):
-            op = c.op if positive else {"<": ">=", "<=": ">", ">": "<=", ">=": "<", "=": "!="}[c.op]
-            if op == "!=":
-                raise GroundingError("negated numeric equality is not supported")
+        if isinstance(c, ast.Comparison) and (positive or c.op != "="):
+            op = c.op if positive else {"<": ">=", "<=": ">", ">": "<=", ">=": "<"}[c.op]
             left, right = self.expr(c.left, b), self.expr(c.right, b)
             e = ("-", left, right)
             if left[0] == "c" and right[0] == "c":
                 return holds((op, ("c", left[1] - right[1])), ())
             if right == ("c", 0.0):
                 e = left
-            parts.setdefault(when, ([], [], []))[2].append((op, e))
+            parts.setdefault(when, ([], [], [], []))[2].append((op, e))
             return True
+        # or, imply, exists, forall, negated conjunctions: one ground NNF formula
+        f = self.formula(c, b, positive)
+        if f[0] == "F":
+            return False
+        slot = parts.setdefault(when, ([], [], [], []))
+        for g in (f[1:] if f[0] == "and" else (f,)):
+            if g[0] == "a":
+                slot[0].append(g[1])
+            elif g[0] == "na":
+                slot[1].append(g[1])
+            elif g[0] == "n":
+                slot[2].append(g[1])
+            elif g[0] != "T":
+                slot[3].append(g)
+        return True
+
+    def formula(self, c: ast.Condition, b, positive: bool = True) -> tuple:
+        """``c`` (or its negation) grounded over the objects, in negation normal form,
+        with static parts folded to ``("T",)`` / ``("F",)``."""
+        if isinstance(c, ast.Not):
+            return self.formula(c.condition, b, not positive)
+        if isinstance(c, ast.Atom):
+            key = (c.predicate, *(b.get(x, x) for x in c.args))
+            if c.predicate == "=":
+                return ("T",) if (key[1] == key[2]) == positive else ("F",)
+            if c.predicate not in self.fluent_preds:
+                return ("T",) if (key in self.init_set) == positive else ("F",)
+            return ("a" if positive else "na", self.atom_id(key))
+        if isinstance(c, ast.Comparison):
+            left, right = self.expr(c.left, b), self.expr(c.right, b)
+            e = left if right == ("c", 0.0) else ("-", left, right)
+            ops = [c.op] if positive else {"<": [">="], "<=": [">"], ">": ["<="], ">=": ["<"],
+                                           "=": ["<", ">"]}[c.op]
+            parts = []
+            for op in ops:
+                if left[0] == "c" and right[0] == "c":
+                    parts.append(("T",) if holds((op, ("c", left[1] - right[1])), ()) else ("F",))
+                else:
+                    parts.append(("n", (op, e)))
+            return _junction("or", parts)
+        if isinstance(c, ast.And | ast.Or):
+            kind = "and" if isinstance(c, ast.And) == positive else "or"
+            return _junction(kind, [self.formula(p, b, positive) for p in c.parts])
+        if isinstance(c, ast.Imply):  # a -> c  ==  (not a) or c
+            return _junction("or" if positive else "and",
+                             [self.formula(c.antecedent, b, not positive), self.formula(c.consequent, b, positive)])
+        if isinstance(c, ast.Quantified):
+            kind = "and" if (c.kind == "forall") == positive else "or"
+            names = [p.name for p in c.parameters]
+            return _junction(kind, [self.formula(c.condition, b | dict(zip(names, combo)), positive)
+                                    for combo in product(*[self._objects_of(p.types) for p in c.parameters])])
+        if isinstance(c, ast.Timed):
+            raise GroundingError("'at start'/'over all'/'at end' inside a disjunction is not supported")
         raise GroundingError(f"unsupported condition {c}")
 
     def effects(self, effs, b, out, when: str | None) -> None:
@@ -197,11 +255,16 @@ class _Grounder:
                 for w, eff in inner.items():
                     if any(k not in (w, "?") for k in parts):
                         raise GroundingError("conditional effect whose condition and effect are at different times")
-                    merged = ([], [], [])
+                    merged = ([], [], [], [])
                     for k in parts.values():
-                        for i in range(3):
+                        for i in range(4):
                             merged[i].extend(k[i])
                     out.setdefault(w, ([], [], [], []))[3].append((_cond(merged), _effect(eff)))
+            elif isinstance(e, ast.ContinuousEffect):
+                key = (e.fluent.name, *(b.get(x, x) for x in e.fluent.args))
+                rate = self.expr(e.rate, b)
+                out.setdefault("rates", ([], [], [], []))[2].append(
+                    (self.fluent_id(key), rate if e.op == "increase" else _negated(rate)))
             else:
                 slot = out.setdefault(when or "start", ([], [], [], []))
                 if isinstance(e, ast.AtomEffect):
@@ -219,12 +282,12 @@ class _Grounder:
 
     def _static_literals(self, cond, positive=True):
         """(atom, positive) pairs of static predicates / equality in a conjunction."""
-        if isinstance(cond, ast.And):
+        if isinstance(cond, ast.And) and positive:
             for p in cond.parts:
                 yield from self._static_literals(p, positive)
         elif isinstance(cond, ast.Timed):
             yield from self._static_literals(cond.condition, positive)
-        elif isinstance(cond, ast.Not):
+        elif isinstance(cond, ast.Not) and isinstance(cond.condition, ast.Atom | ast.Not):
             yield from self._static_literals(cond.condition, not positive)
         elif isinstance(cond, ast.Atom) and cond.predicate not in self.fluent_preds:
             yield cond, positive
@@ -259,6 +322,7 @@ class _Grounder:
         grounding is cheaper than iterating (deterministic: counts, not seconds).
         """
         self.reach = {k for k in self.init_set if k[0] in self.fluent_preds}
+        self.reach |= {(lit.atom.predicate, *lit.atom.args) for lit in self.problem.timed_literals if lit.positive}
         work = 0
         while True:
             new = set(self.reach)
@@ -314,24 +378,79 @@ class _Grounder:
         cond = action.condition if durative else action.precondition
         if not self.condition(cond, b, parts, "start"):
             return None
-        duration = ()
+        duration, end_duration = [], []
         if durative:
-            duration = tuple((d.op, self.expr(d.expr, b)) for d in action.duration)
-            for _, e in duration:
+            for d in action.duration:
+                e = self.expr(d.expr, b)
                 if e[0] == "c" and (e[1] != e[1] or e[1] < 0):
                     return None
+                # a bound on no fluent reads the same at the end as at the start
+                (end_duration if d.when == "end" and fluents_of(e, set()) else duration).append((d.op, e))
         out: dict = {}
         self.effects(action.effects, b, out, None if durative else "start")
         empty = ([], [], [], [])
-        start_c, inv, end_c = (_cond(parts.get(w, ([], [], []))) for w in ("start", "all", "end"))
+        start_c, inv, end_c = (_cond(parts.get(w, empty)) for w in ("start", "all", "end"))
         start_e, end_e = _effect(out.get("start", empty)), _effect(out.get("end", empty))
-        return GroundAction(index, action.name, args, durative, duration,
-                            _snap(start_c, start_e, inv), inv, _snap(end_c, end_e, inv))
+        rates = tuple(out.get("rates", empty)[2])
+        end_snap = _snap(end_c, end_e, inv)
+        start_snap = _snap(start_c, start_e, inv)
+        if rates:  # the changed fluents are written throughout: both ends own them
+            wf = frozenset(f for f, _ in rates)
+            rf: set[int] = set()
+            for _, r in rates:
+                fluents_of(r, rf)
+            start_snap = dataclasses.replace(start_snap, writes_fluents=start_snap.writes_fluents | wf,
+                                             reads_fluents=start_snap.reads_fluents | rf)
+            end_snap = dataclasses.replace(end_snap, writes_fluents=end_snap.writes_fluents | wf,
+                                           reads_fluents=end_snap.reads_fluents | rf)
+        if end_duration:
+            fl: set[int] = set()
+            for _, e in end_duration:
+                fluents_of(e, fl)
+            end_snap = dataclasses.replace(end_snap, reads_fluents=end_snap.reads_fluents | fl)
+        return GroundAction(index, action.name, args, durative, tuple(duration),
+                            start_snap, inv, end_snap, tuple(end_duration), rates)
 
 
 def _cond(parts) -> Condition:
-    pos, neg, num = parts
-    return Condition(frozenset(pos), frozenset(neg), tuple(dict.fromkeys(num)))
+    pos, neg, num, formulas = parts
+    formula = None
+    if formulas:
+        formula = formulas[0] if len(formulas) == 1 else ("and", *dict.fromkeys(formulas))
+    return Condition(frozenset(pos), frozenset(neg), tuple(dict.fromkeys(num)), formula)
+
+
+def _junction(kind: str, parts: list[tuple]) -> tuple:
+    """``("and"|"or", ...)`` flattened, constants folded, one part unwrapped."""
+    unit, zero = (("T",), ("F",)) if kind == "and" else (("F",), ("T",))
+    out: list[tuple] = []
+    for p in parts:
+        if p == zero:
+            return zero
+        if p == unit:
+            continue
+        for q in (p[1:] if p[0] == kind else (p,)):
+            if q not in out:
+                out.append(q)
+    if not out:
+        return unit
+    return out[0] if len(out) == 1 else (kind, *out)
+
+
+def _negated(e: tuple) -> tuple:
+    return ("c", -e[1]) if e[0] == "c" else ("neg", e)
+
+
+def _has_timed(c) -> bool:
+    if isinstance(c, ast.Timed):
+        return True
+    if isinstance(c, ast.And | ast.Or):
+        return any(_has_timed(p) for p in c.parts)
+    if isinstance(c, ast.Not | ast.Quantified):
+        return _has_timed(c.condition)
+    if isinstance(c, ast.Imply):
+        return _has_timed(c.antecedent) or _has_timed(c.consequent)
+    return False
 
 
 def _effect(parts) -> Effect:
@@ -349,7 +468,6 @@ def _snap(cond: Condition, eff: Effect, inv: Condition) -> Snap:
 
 
 def _duration_fluents(action: GroundAction) -> frozenset[int]:
-    from .task import fluents_of
     fl: set[int] = set()
     for _, e in action.duration:
         fluents_of(e, fl)
@@ -363,8 +481,7 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
     ``keep``: (name, args) of actions to keep even if unreachable (actions already running).
     """
     if init_fluents is not None:
-        problem = ast.Problem(problem.name, problem.domain_name, problem.objects, problem.init_atoms,
-                              dict(init_fluents), problem.goal, problem.metric, problem.source)
+        problem = dataclasses.replace(problem, init_fluents=dict(init_fluents))
     g = _Grounder(domain, problem, init_atoms)
     actions: list[GroundAction] = []
     g.reachable_atoms()  # bounds the enumeration below to bindings that can ever start
@@ -375,11 +492,13 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
                 actions.append(ga)
     goal_parts: dict = {}
     goal_ok = g.condition(problem.goal, {}, goal_parts, "start")
-    goal = _cond(goal_parts.get("start", ([], [], [])))
+    goal = _cond(goal_parts.get("start", ([], [], [], [])))
     if not goal_ok:
         goal = Condition(num=(("=", ("c", 1.0)),))
     init_atoms_ids = frozenset(g.atom_id(k) for k in g.init_set if k[0] in g.fluent_preds)
-    actions, reached = _reachable(actions, init_atoms_ids, set(keep))
+    tils = _timed_literals(g, problem)
+    til_adds = frozenset(p for _, e in tils for p in e.add)
+    actions, reached = _reachable(actions, init_atoms_ids | til_adds, set(keep))
     # the duration reads fluents at start: make that visible to the mutex test
     fixed = []
     for i, a in enumerate(actions):
@@ -388,7 +507,7 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
         if df:
             start = Snap(start.condition, start.effect, start.reads_atoms, start.reads_fluents | df,
                          start.writes_atoms, start.writes_fluents)
-        fixed.append(GroundAction(i, a.name, a.args, a.durative, a.duration, start, a.invariant, a.end))
+        fixed.append(dataclasses.replace(a, index=i, start=start))
     atoms = [None] * len(g.atom_ids)
     for k, i in g.atom_ids.items():
         atoms[i] = k
@@ -398,7 +517,16 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
     values = tuple(g.init_values.get(k, math.nan) for k in fluents)
     statics = {k: v for k, v in g.init_values.items() if k[0] not in g.fluent_funcs}
     return Task(atoms, fluents, fixed, init_atoms_ids, values, goal, statics, domain, problem,
-                fluent_predicates=frozenset(g.fluent_preds), reachable=frozenset(reached))
+                fluent_predicates=frozenset(g.fluent_preds), reachable=frozenset(reached), tils=tils)
+
+
+def _timed_literals(g: _Grounder, problem: ast.Problem) -> tuple[tuple[float, Effect], ...]:
+    """The problem's timed initial literals, one happening (an Effect) per distinct time."""
+    by_time: dict[float, tuple[set, set]] = {}
+    for lit in problem.timed_literals:
+        adds, dels = by_time.setdefault(lit.time, (set(), set()))
+        (adds if lit.positive else dels).add(g.atom_id((lit.atom.predicate, *lit.atom.args)))
+    return tuple((t, Effect(frozenset(a), frozenset(d))) for t, (a, d) in sorted(by_time.items()))
 
 
 def _reachable(actions: list[GroundAction], init: frozenset[int], keep=frozenset()):

@@ -5,6 +5,11 @@ a frozenset of atom ids and a tuple of floats (``nan`` where undefined).
 Numeric expressions are small tuples: ``("c", v)`` constant, ``("f", i)`` fluent,
 ``("d",)`` the action's duration, ``(op, a, b)`` arithmetic, ``("neg", a)``.
 A numeric condition ``(op, e)`` means ``e op 0``.
+
+A condition outside a conjunction of literals (what ``or``, ``imply``, ``exists`` and
+``forall`` leave after grounding over the objects) is a ground formula in negation
+normal form: ``("a", atom)``, ``("na", atom)``, ``("n", numcond)``, ``("and", f...)``,
+``("or", f...)``; it is evaluated as it stands.
 """
 
 from __future__ import annotations
@@ -53,6 +58,33 @@ def holds(cond: NumCond, values, duration: float = math.nan) -> bool:
     return abs(v) <= TOLERANCE  # "=", NaN compares false everywhere
 
 
+def satisfied(f: tuple, atoms, values, duration: float = math.nan) -> bool:
+    """Truth of a ground NNF formula (see the module doc)."""
+    kind = f[0]
+    if kind == "a":
+        return f[1] in atoms
+    if kind == "na":
+        return f[1] not in atoms
+    if kind == "n":
+        return holds(f[1], values, duration)
+    if kind == "and":
+        return all(satisfied(x, atoms, values, duration) for x in f[1:])
+    if kind == "or":
+        return any(satisfied(x, atoms, values, duration) for x in f[1:])
+    return kind == "T"
+
+
+def formula_reads(f: tuple, atoms: set, fluents: set) -> None:
+    kind = f[0]
+    if kind in ("a", "na"):
+        atoms.add(f[1])
+    elif kind == "n":
+        fluents_of(f[1][1], fluents)
+    elif kind in ("and", "or"):
+        for x in f[1:]:
+            formula_reads(x, atoms, fluents)
+
+
 def fluents_of(e: NumExpr, out: set[int]) -> set[int]:
     if e[0] == "f":
         out.add(e[1])
@@ -70,21 +102,27 @@ def uses_duration(e: NumExpr) -> bool:
 
 @dataclass(frozen=True)
 class Condition:
-    """A conjunction: atoms that must be true, atoms that must be false, numeric tests."""
+    """A conjunction: atoms that must be true, atoms that must be false, numeric tests,
+    and (``formula``) what is left that is not a conjunction of literals."""
 
     pos: frozenset[int] = frozenset()
     neg: frozenset[int] = frozenset()
     num: tuple[NumCond, ...] = ()
+    formula: tuple | None = None
 
     def test(self, atoms, values, duration: float = math.nan) -> bool:
         return (self.pos <= atoms and not (self.neg & atoms)
-                and all(holds(c, values, duration) for c in self.num))
+                and all(holds(c, values, duration) for c in self.num)
+                and (self.formula is None or satisfied(self.formula, atoms, values, duration)))
 
     def reads(self) -> tuple[frozenset[int], frozenset[int]]:
         fl: set[int] = set()
         for c in self.num:
             fluents_of(c[1], fl)
-        return self.pos | self.neg, frozenset(fl)
+        at = set(self.pos | self.neg)
+        if self.formula is not None:
+            formula_reads(self.formula, at, fl)
+        return frozenset(at), frozenset(fl)
 
 
 @dataclass(frozen=True)
@@ -173,6 +211,16 @@ class GroundAction:
     start: Snap
     invariant: Condition
     end: Snap  # an instantaneous action has an empty end
+    end_duration: tuple[tuple[str, NumExpr], ...] = ()  # (at end (op ?duration e)): e read at the end
+    rates: tuple[tuple[int, NumExpr], ...] = ()  # continuous change: (fluent, signed rate per time unit)
+
+    def end_duration_ok(self, values, duration: float) -> bool:
+        for op, e in self.end_duration:
+            v = evaluate(e, values)
+            if not ((op == "=" and abs(duration - v) <= 1e-6) or (op == "<=" and duration <= v + 1e-6)
+                    or (op == ">=" and duration >= v - 1e-6)):
+                return False
+        return True
 
     def label(self) -> str:
         return "(" + " ".join((self.name, *self.args)) + ")"
@@ -194,6 +242,7 @@ class Task:
     metric_fluent_weight: float = 0.0  # unused: the planner minimises total time
     fluent_predicates: frozenset[str] = frozenset()  # predicates some effect changes
     reachable: frozenset[int] | None = None  # atoms the relaxed reachability pass reached
+    tils: tuple[tuple[float, Effect], ...] = ()  # timed initial literals: (time, effect), by time
 
     def __post_init__(self):
         self.atom_index = {a: i for i, a in enumerate(self.atoms)}
@@ -213,5 +262,19 @@ class Task:
                 hi = min(hi, v)
         return lo, hi
 
+    @property
+    def continuous(self) -> bool:
+        return any(a.rates for a in self.actions)
+
     def describe_atom(self, i: int) -> str:
         return "(" + " ".join(self.atoms[i]) + ")"
+
+
+def advance_values(values: tuple, rates, dt: float) -> tuple:
+    """Fluent values ``dt`` later under constant ``rates`` ((fluent, rate) pairs, summed)."""
+    if dt <= 0 or not rates:
+        return values
+    new = list(values)
+    for f, r in rates:
+        new[f] += r * dt
+    return tuple(new)

@@ -30,6 +30,7 @@ Semantics (those of VAL, the reference validator of the IPC):
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import re
 import sys
@@ -166,6 +167,14 @@ class _Env:
         return self.bindings.get(t, t) if t.startswith("?") else t
 
 
+@dataclass(frozen=True)
+class _Bound:
+    """A condition with its own bindings: the failing instance of a ``forall``."""
+
+    condition: ast.Condition
+    env: _Env
+
+
 class _World:
     """Objects, types and the evaluation of lifted expressions under bindings."""
 
@@ -225,6 +234,8 @@ class _World:
 
     def holds(self, c: ast.Condition, env: _Env, s: _State) -> bool:
         """Truth of ``c``; an undefined fluent makes a comparison false, as in VAL."""
+        if isinstance(c, _Bound):
+            return self.holds(c.condition, c.env, s)
         if isinstance(c, ast.And):
             return all(self.holds(p, env, s) for p in c.parts)
         if isinstance(c, ast.Atom):
@@ -242,7 +253,20 @@ class _World:
             return _compare(c.op, a - b)
         if isinstance(c, ast.Timed):
             return self.holds(c.condition, env, s)
+        if isinstance(c, ast.Or):
+            return any(self.holds(p, env, s) for p in c.parts)
+        if isinstance(c, ast.Imply):
+            return not self.holds(c.antecedent, env, s) or self.holds(c.consequent, env, s)
+        if isinstance(c, ast.Quantified):
+            test = all if c.kind == "forall" else any
+            return test(self.holds(c.condition, e, s) for e in self.instances(c, env))
         raise TypeError(f"unsupported condition {c!r}")
+
+    def instances(self, q: ast.Quantified, env: _Env) -> Iterator[_Env]:
+        """``env`` extended by every binding of a quantifier's variables to objects."""
+        names = [p.name for p in q.parameters]
+        for combo in itertools.product(*[self.of_type(p.types) for p in q.parameters]):
+            yield _Env(env.bindings | dict(zip(names, combo)), env.duration)
 
     def first_false(self, c: ast.Condition, env: _Env, s: _State) -> ast.Condition | None:
         """The first conjunct of ``c`` that is false in ``s`` (``None`` if ``c`` holds)."""
@@ -251,6 +275,13 @@ class _World:
                 bad = self.first_false(p, env, s)
                 if bad is not None:
                     return bad
+            return None
+        if isinstance(c, ast.Timed):
+            return self.first_false(c.condition, env, s)
+        if isinstance(c, ast.Quantified) and c.kind == "forall":
+            for e in self.instances(c, env):
+                if not self.holds(c.condition, e, s):  # name the failing instance
+                    return _Bound(c.condition, e)
             return None
         return None if self.holds(c, env, s) else c
 
@@ -264,6 +295,17 @@ class _World:
                 atoms.add((c.predicate, *(env.term(a) for a in c.args)))
         elif isinstance(c, ast.Not | ast.Timed):
             self.reads(c.condition, env, atoms, fluents)
+        elif isinstance(c, ast.Or):
+            for p in c.parts:
+                self.reads(p, env, atoms, fluents)
+        elif isinstance(c, ast.Imply):
+            self.reads(c.antecedent, env, atoms, fluents)
+            self.reads(c.consequent, env, atoms, fluents)
+        elif isinstance(c, ast.Quantified):
+            for e in self.instances(c, env):
+                self.reads(c.condition, e, atoms, fluents)
+        elif isinstance(c, _Bound):
+            self.reads(c.condition, c.env, atoms, fluents)
         elif isinstance(c, ast.Comparison):
             self.expr_reads(c.left, env, fluents)
             self.expr_reads(c.right, env, fluents)
@@ -317,10 +359,21 @@ def cond_text(c: ast.Condition, env: _Env | None = None) -> str:
         return f"({c.op} {_expr_text(c.left, env)} {_expr_text(c.right, env)})"
     if isinstance(c, ast.Timed):
         return cond_text(c.condition, env)
+    if isinstance(c, ast.Or):
+        return "(or " + " ".join(cond_text(p, env) for p in c.parts) + ")"
+    if isinstance(c, ast.Imply):
+        return f"(imply {cond_text(c.antecedent, env)} {cond_text(c.consequent, env)})"
+    if isinstance(c, ast.Quantified):
+        names = " ".join(p.name for p in c.parameters)
+        return f"({c.kind} ({names}) {cond_text(c.condition, env)})"
+    if isinstance(c, _Bound):
+        return cond_text(c.condition, c.env)
     return repr(c)
 
 
 def _explain(world: _World, c: ast.Condition, env: _Env, s: _State) -> str:
+    if isinstance(c, _Bound):
+        return _explain(world, c.condition, c.env, s)
     text = cond_text(c, env)
     if isinstance(c, ast.Comparison):
         try:
@@ -386,9 +439,9 @@ class _Event:
     """A start, end or instantaneous happening of one plan step."""
 
     step: Step
-    part: str  # start | end | now
+    part: str  # start | end | now | til (a timed initial literal, as VAL: a step of its own)
     time: float
-    action: ast.Action | ast.DurativeAction
+    action: ast.Action | ast.DurativeAction | None
     env: _Env
     conditions: list[tuple[str, ast.Condition]]  # (label, condition)
     prims: list[_Prim]
@@ -396,6 +449,8 @@ class _Event:
     start_state: _State | None = None  # the state before this step's start happening
 
     def label(self) -> str:
+        if self.part == "til":
+            return f"{_t(self.time)}: timed literal {self.step.name}"
         where = "" if self.part == "now" else f" [{self.part}]"
         return f"{_t(self.step.time)}: {self.step.text()}{where}"
 
@@ -435,12 +490,13 @@ def _bind(world: _World, domain: ast.Domain, step: Step) -> tuple[ast.Action | a
     return action, env
 
 
-def _events(world: _World, domain: ast.Domain, steps: list[Step]):
+def _events(world: _World, domain: ast.Domain, steps: list[Step], problem: ast.Problem | None = None):
     events: list[_Event] = []
     durative_parts = []
     for step in steps:
         action, env = _bind(world, domain, step)
         prims = list(_prims(world, action.effects, env, "now", []))
+        rates = [p for p in prims if isinstance(p.effect, ast.ContinuousEffect)]
         if isinstance(action, ast.DurativeAction):
             parts: dict[str, list[ast.Condition]] = {"start": [], "all": [], "end": []}
             for when, c in _timed_parts(action.condition):
@@ -452,10 +508,15 @@ def _events(world: _World, domain: ast.Domain, steps: list[Step]):
                          [("at-end condition", c) for c in parts["end"]],
                          [p for p in prims if p.when == "end"], len(events) + 1)
             events += [start, end]
-            durative_parts.append((start, end, parts["all"]))
+            durative_parts.append((start, end, parts["all"], rates))
         else:
             events.append(_Event(step, "now", step.time, action, env,
                                  [("precondition", action.precondition)], prims, len(events)))
+    for lit in problem.timed_literals if problem is not None else ():
+        text = cond_text(lit.atom) if lit.positive else f"(not {cond_text(lit.atom)})"
+        step = Step(lit.time, f"(at {lit.time:g} {text})", ())
+        events.append(_Event(step, "til", lit.time, None, _Env({}), [],
+                             [_Prim(ast.AtomEffect(lit.atom, lit.positive), _Env({}), "til")], len(events)))
     return events, durative_parts
 
 
@@ -474,8 +535,11 @@ def _happenings(events: list[_Event], tolerance: float) -> list[list[_Event]]:
 
 
 def _check_duration(world: _World, ev: _Event, s: _State, tolerance: float) -> None:
+    """The duration constraints read in this event's state (``at end`` ones at the end)."""
     d = ev.step.duration
     for dc in ev.action.duration:
+        if dc.when != ev.part:
+            continue
         try:
             bound = world.value(dc.expr, ev.env, s)
         except _Undefined as u:
@@ -578,6 +642,25 @@ def _apply(s: _State, ch: _Changes, t: float) -> _State:
     return new
 
 
+def _flow(world: _World, active, state: _State, dt: float) -> _State:
+    """``state`` after ``dt`` of the running actions' continuous change, each rate read
+    at the start of the interval (exact for rates that only change at happenings)."""
+    new = state.copy()
+    for start, _end, _inv, rates in active:
+        for prim in rates:
+            e = prim.effect
+            key = (e.fluent.name, *(prim.env.term(a) for a in e.fluent.args))
+            try:
+                rate = world.value(e.rate, prim.env, state)
+                if key not in state.values:
+                    raise _Undefined(_fluent_text(key))
+            except _Undefined as u:
+                raise _Invalid("effect", start.time, f"{start.label()}: continuous change of "
+                               f"{_fluent_text(key)} uses an undefined value ({u})") from None
+            new.values[key] += (rate if e.op == "increase" else -rate) * dt
+    return new
+
+
 def validate(domain: ast.Domain, problem: ast.Problem, plan, tolerance: float = TOLERANCE,
              observations: Iterable[tuple[float, tuple[str, ...], float]] = ()) -> Result:
     """Check ``plan`` (text, Steps or the planner's Plan) against the lifted domain and problem.
@@ -595,7 +678,7 @@ def validate(domain: ast.Domain, problem: ast.Problem, plan, tolerance: float = 
 
 
 def _check_invariants(world: _World, actions, state: _State, t: float, what: str) -> None:
-    for start, _end, invariants in actions:
+    for start, _end, invariants, _rates in actions:
         for c in invariants:
             bad = world.first_false(c, start.env, state)
             if bad is not None:
@@ -609,7 +692,7 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
     world = _World(domain, problem)
     state = _State({(a.predicate, *a.args) for a in problem.init_atoms},
                    {(f.name, *f.args): float(v) for f, v in problem.init_fluents.items()})
-    events, durative = _events(world, domain, steps)
+    events, durative = _events(world, domain, steps, problem)
     groups = _happenings(events, tolerance)
     position = {ev.index: gi for gi, g in enumerate(groups) for ev in g}
     pending = list(observations)
@@ -624,27 +707,35 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
             inside = [d for d in durative if d[0].time + tolerance / 10 < o < d[1].time - tolerance / 10]
             _check_invariants(world, inside, state, o, f"the observation {_fluent_text(key)} = {value:g}")
 
+    active: list = []
+    clock = 0.0
     for gi, group in enumerate(groups):
         t = group[0].time
+        if any(d[3] for d in active) and t > clock:  # continuous change since the last happening
+            state = _flow(world, active, state, t - clock)
+            _check_invariants(world, active, state, t, "the continuous change up to the happening")
+        clock = t
         observe(t)
-        makespan = max(makespan, max(ev.time for ev in group))
+        makespan = max([makespan] + [ev.time for ev in group if ev.part != "til"])
         for ev in group:
             if ev.part == "end" and position[ev.index - 1] == gi:
                 raise _Invalid("duration", t, f"{ev.label()}: starts and ends in the same happening "
                                f"(duration {ev.step.duration:g} is below tolerance/10)")
         for ev in group:
             if ev.part == "start":
-                _check_duration(world, ev, state, tolerance)
                 ev.start_state = state
+            if ev.part in ("start", "end"):
+                _check_duration(world, ev, state, tolerance)
             _check_conditions(world, ev, state)
         changes, reads, writes = _Changes(), {}, {}
         for ev in group:
             atoms_read, fluents_read = set(), set()
             for _, c in ev.conditions:
                 world.reads(c, ev.env, atoms_read, fluents_read)
-            if ev.part == "start":
+            if ev.part in ("start", "end"):
                 for dc in ev.action.duration:
-                    world.expr_reads(dc.expr, ev.env, fluents_read)
+                    if dc.when == ev.part:
+                        world.expr_reads(dc.expr, ev.env, fluents_read)
             writes[ev.index] = {}
             reads[ev.index] = (atoms_read, fluents_read)
             if ev.part == "end":

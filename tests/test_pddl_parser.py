@@ -68,7 +68,7 @@ def test_social_domain_roundtrip():
 @pytest.mark.parametrize("bad, where, words", [
     ("(:predicates (busy) (busy2", (7, 1), "never closed"),
     ("(:predicates (busy) (happy ?c - child))(:action a :parameters (?x) :precondition (sad ?x))", (7, 82), "unknown predicate 'sad'"),
-    ("(:predicates (busy))(:action a :parameters () :precondition (or (busy) (busy)))", (7, 61), "disjunctive"),
+    ("(:predicates (busy))(:action a :parameters () :precondition (imply (busy)))", (7, 61), "'imply' takes two"),
     ("(:predicates (busy))(:action a :parameters () :precondition (busy ?y))", (7, 67), "undeclared variable '?y'"),
     ("(:predicates (p ?x))(:action a :parameters (?x) :precondition (p ?x ?x))", (7, 63), "takes 1 arguments"),
     ("(:predicates (p ?x - kid))", (1, 1), "unknown type 'kid'"),
@@ -83,7 +83,7 @@ def test_errors_carry_line_and_column(bad, where, words):
     assert str(e.value).startswith(f"bad.pddl:{where[0]}:{where[1]}: ")
 
 
-@pytest.mark.parametrize("req", [":timed-initial-literals", ":derived-predicates", ":continuous-effects", ":frobnicate"])
+@pytest.mark.parametrize("req", [":derived-predicates", ":preferences", ":frobnicate"])
 def test_unsupported_requirements_are_refused_by_name(req):
     with pytest.raises(PDDLError, match=req):
         parse_domain(f"(define (domain d) (:requirements {req}))", "d.pddl")
@@ -93,8 +93,10 @@ def test_problem_errors():
     d = parse_domain(SOCIAL, "social.pddl")
     with pytest.raises(PDDLError, match="unknown object or constant 'toy9'"):
         parse_problem(PROBLEM.replace("(near kenny t1)", "(near kenny toy9)"), "p.pddl", d)
-    with pytest.raises(PDDLError, match="timed initial literals"):
-        parse_problem(PROBLEM.replace("(near kenny t1)", "(at 10 (busy))"), "p.pddl", d)
+    with pytest.raises(PDDLError, match="timed initial fluents"):
+        parse_problem(PROBLEM.replace("(near kenny t1)", "(at 10 (= (clock) 3))"), "p.pddl", d)
+    with pytest.raises(PDDLError, match="unknown predicate 'nosuch'"):
+        parse_problem(PROBLEM.replace("(near kenny t1)", "(at 10 (not (nosuch)))"), "p.pddl", d)
     with pytest.raises(PDDLError, match="not 'social'"):
         parse_problem(PROBLEM.replace("(:domain social)", "(:domain other)"), "p.pddl", d)
     with pytest.raises(PDDLError, match="p.pddl:4:82: expected a number"):

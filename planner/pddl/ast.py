@@ -99,7 +99,27 @@ class Timed:
     condition: Condition
 
 
-Condition = Atom | Not | And | Comparison | Timed
+@dataclass(frozen=True)
+class Or:
+    parts: tuple[Condition, ...]
+
+
+@dataclass(frozen=True)
+class Imply:
+    antecedent: Condition
+    consequent: Condition
+
+
+@dataclass(frozen=True)
+class Quantified:
+    """``(forall (?x - t) c)`` or ``(exists (?x - t) c)``, over the problem's objects."""
+
+    kind: str  # "forall" | "exists"
+    parameters: tuple[TypedName, ...]
+    condition: Condition
+
+
+Condition = Atom | Not | And | Or | Imply | Quantified | Comparison | Timed
 
 # --------------------------------------------------------------------- effects
 
@@ -139,17 +159,29 @@ class TimedEffect:
     effect: Effect
 
 
-Effect = AtomEffect | NumericEffect | ForallEffect | WhenEffect | TimedEffect
+@dataclass(frozen=True)
+class ContinuousEffect:
+    """``(increase (f) (* #t rate))`` in a durative action: ``f`` changes at ``rate`` per
+    time unit while the action runs (``rate`` is read at the start of each interval)."""
+
+    op: str  # increase | decrease
+    fluent: FluentRef
+    rate: NumExpr
+
+
+Effect = AtomEffect | NumericEffect | ForallEffect | WhenEffect | TimedEffect | ContinuousEffect
 
 # --------------------------------------------------------------------- actions
 
 
 @dataclass(frozen=True)
 class DurationConstraint:
-    """``(= ?duration e)``, ``(<= ?duration e)`` or ``(>= ?duration e)``, evaluated at start."""
+    """``(= ?duration e)``, ``(<= ?duration e)`` or ``(>= ?duration e)``; ``when`` says in
+    which state ``e`` is read: at the start (the default) or ``(at end ...)`` at the end."""
 
     op: str  # = | <= | >=
     expr: NumExpr
+    when: str = "start"  # "start" | "end"
 
 
 @dataclass(frozen=True)
@@ -199,6 +231,15 @@ class Domain:
         raise KeyError(name)
 
 
+@dataclass(frozen=True)
+class TimedLiteral:
+    """PDDL 2.2 ``(at 10 (p))`` / ``(at 10 (not (p)))`` in :init: the world sets it at ``time``."""
+
+    time: float
+    atom: Atom
+    positive: bool = True
+
+
 @dataclass
 class Problem:
     name: str
@@ -210,3 +251,4 @@ class Problem:
     metric: Metric | None = None
     source: str = "<problem>"
     requirements: tuple[str, ...] = field(default=())
+    timed_literals: tuple[TimedLiteral, ...] = field(default=())

@@ -15,23 +15,17 @@ from .lexer import PDDLError, SList, Token, read_sexpr
 SUPPORTED_REQUIREMENTS = {
     ":strips", ":typing", ":negative-preconditions", ":equality", ":numeric-fluents",
     ":fluents", ":durative-actions", ":duration-inequalities", ":conditional-effects",
-    ":adl", ":universal-effects", ":object-fluents-free",
+    ":adl", ":universal-effects", ":object-fluents-free", ":disjunctive-preconditions",
+    ":existential-preconditions", ":universal-preconditions", ":quantified-preconditions",
+    ":timed-initial-literals", ":continuous-effects",
 }
 REFUSED_REQUIREMENTS = {
-    ":timed-initial-literals": "timed initial literals",
     ":derived-predicates": "derived predicates",
-    ":continuous-effects": "continuous effects",
     ":preferences": "preferences",
     ":constraints": "state trajectory constraints",
     ":action-costs": "action costs",
     ":object-fluents": "object fluents",
     ":time": "continuous time (:time)",
-}
-REFUSED_CONDITIONS = {
-    "or": ":disjunctive-preconditions ('or')",
-    "imply": ":disjunctive-preconditions ('imply')",
-    "exists": ":existential-preconditions ('exists')",
-    "forall": ":universal-preconditions ('forall' in a condition)",
 }
 NUMBER = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
 COMPARISONS = ("<", "<=", "=", ">=", ">")
@@ -166,6 +160,18 @@ class _Scope(_Reader):
             raise self.error(node, f"function '{op}' takes {len(self.functions[op])} arguments, got {len(args)}")
         return ast.FluentRef(op, args)
 
+    def rate(self, node, variables) -> ast.NumExpr:
+        """The rate of a continuous effect: ``#t``, ``(* #t E)`` or ``(* E #t)``."""
+        if isinstance(node, Token) and node.text == "#t":
+            return ast.Number(1.0)
+        if isinstance(node, SList) and len(node) == 3 and self.head(node) == "*":
+            a, b = node[1], node[2]
+            if isinstance(a, Token) and a.text == "#t" and not _mentions_t(b):
+                return self.expr(b, variables, True)
+            if isinstance(b, Token) and b.text == "#t" and not _mentions_t(a):
+                return self.expr(a, variables, True)
+        raise self.error(node, "unsupported feature: continuous change other than #t, (* #t E) or (* E #t)")
+
     def _is_numeric(self, node) -> bool:
         if isinstance(node, SList):
             return True
@@ -179,6 +185,13 @@ class _Scope(_Reader):
         op = self.head(node)
         if op == "and":
             return ast.And(tuple(self.condition(c, variables, durative, timed) for c in node[1:]))
+        if op in ("forall", "exists"):  # above 'at start' too: (forall (?x) (at start ...))
+            if len(node) != 3:
+                raise self.error(node, f"expected ({op} (VARIABLES) CONDITION)")
+            params = self.typed_list(self.slist(node[1], "(VARIABLES)"), allow_vars=True)
+            self.check_types(node[1], params)
+            inner = dict(variables) | {p.name: p.types for p in params}
+            return ast.Quantified(op, tuple(params), self.condition(node[2], inner, durative, timed))
         if durative and not timed:
             if op == "at" and len(node) == 3 and isinstance(node[1], Token) and node[1].text in ("start", "end"):
                 return ast.Timed(node[1].text, self.condition(node[2], variables, durative, True))
@@ -189,8 +202,13 @@ class _Scope(_Reader):
             if len(node) != 2:
                 raise self.error(node, "'not' takes one argument")
             return ast.Not(self.condition(node[1], variables, durative, timed))
-        if op in REFUSED_CONDITIONS:
-            raise self.error(node, f"unsupported feature: {REFUSED_CONDITIONS[op]}")
+        if op == "or":
+            return ast.Or(tuple(self.condition(c, variables, durative, timed) for c in node[1:]))
+        if op == "imply":
+            if len(node) != 3:
+                raise self.error(node, "'imply' takes two arguments")
+            return ast.Imply(self.condition(node[1], variables, durative, timed),
+                             self.condition(node[2], variables, durative, timed))
         if op in COMPARISONS:
             if len(node) != 3:
                 raise self.error(node, f"'{op}' takes two arguments")
@@ -199,7 +217,7 @@ class _Scope(_Reader):
             return ast.Comparison(op, self.expr(node[1], variables, durative),
                                   self.expr(node[2], variables, durative))
         if op == "at" and len(node) == 3 and isinstance(node[1], Token) and NUMBER.match(node[1].text):
-            raise self.error(node, "unsupported feature: timed initial literals")
+            raise self.error(node, "a timed literal '(at TIME ...)' belongs in :init only")
         return self.atom(node, variables)
 
     # effects
@@ -229,6 +247,11 @@ class _Scope(_Reader):
             if op == "at" and len(node) == 3 and isinstance(node[1], Token) and node[1].text in ("start", "end"):
                 return [ast.TimedEffect(node[1].text, e)
                         for e in self.effects(node[2], variables, durative, True)]
+            if op in ("increase", "decrease") and len(node) == 3 and _mentions_t(node[2]):
+                fluent = self.expr(node[1], variables, durative)
+                if not isinstance(fluent, ast.FluentRef):
+                    raise self.error(node, f"'{op}' must change a fluent")
+                return [ast.ContinuousEffect(op, fluent, self.rate(node[2], variables))]
             raise self.error(node, "a durative action's effect needs 'at start' or 'at end'")
         if op == "not":
             if len(node) != 2:
@@ -248,6 +271,12 @@ class _Scope(_Reader):
             for t in n.types:
                 if t not in self.types:
                     raise self.error(where, f"unknown type '{t}'")
+
+
+def _mentions_t(node) -> bool:
+    if isinstance(node, Token):
+        return node.text == "#t"
+    return any(_mentions_t(x) for x in node)
 
 
 def _requirements(r: _Reader, section: SList) -> tuple[str, ...]:
@@ -352,7 +381,7 @@ def _action(s: _Scope, node: SList) -> ast.Action | ast.DurativeAction:
     return ast.DurativeAction(name, tuple(params), duration, cond, effects, node.line)
 
 
-def _duration(s: _Scope, node, variables) -> tuple[ast.DurationConstraint, ...]:
+def _duration(s: _Scope, node, variables, when: str = "start") -> tuple[ast.DurationConstraint, ...]:
     node = s.slist(node, "a duration constraint")
     if not node:
         return ()
@@ -360,15 +389,17 @@ def _duration(s: _Scope, node, variables) -> tuple[ast.DurationConstraint, ...]:
     if op == "and":
         out: list[ast.DurationConstraint] = []
         for part in node[1:]:
-            out += _duration(s, part, variables)
+            out += _duration(s, part, variables, when)
         return tuple(out)
     if op == "at":
-        raise s.error(node, "unsupported feature: 'at start'/'at end' duration constraints")
+        if len(node) != 3 or not isinstance(node[1], Token) or node[1].text not in ("start", "end"):
+            raise s.error(node, "expected (at start DURATION-CONSTRAINT) or (at end ...)")
+        return _duration(s, node[2], variables, node[1].text)
     if op not in ("=", "<=", ">=") or len(node) != 3:
         raise s.error(node, "expected (= ?duration E), (<= ?duration E) or (>= ?duration E)")
     if s.word(node[1], "?duration") != "?duration":
         raise s.error(node[1], "a duration constraint must start with ?duration")
-    return (ast.DurationConstraint(op, s.expr(node[2], variables, durative=True)),)
+    return (ast.DurationConstraint(op, s.expr(node[2], variables, durative=True), when),)
 
 
 def parse_problem(text: str, source: str = "<problem>", domain: ast.Domain | None = None) -> ast.Problem:
@@ -415,6 +446,7 @@ def parse_problem(text: str, source: str = "<problem>", domain: ast.Domain | Non
         scope = _LooseScope(source)
     atoms: list[ast.Atom] = []
     fluents: dict[ast.FluentRef, float] = {}
+    tils: list[ast.TimedLiteral] = []
     for item in init_nodes:
         item = r.slist(item, "an initial fact")
         op = r.head(item)
@@ -429,7 +461,18 @@ def parse_problem(text: str, source: str = "<problem>", domain: ast.Domain | Non
                 raise r.error(item[2], f"expected a number, found '{value}'")
             fluents[f] = float(value)
         elif op == "at" and len(item) == 3 and isinstance(item[1], Token) and NUMBER.match(item[1].text):
-            raise r.error(item, "unsupported feature: timed initial literals")
+            lit = r.slist(item[2], "a literal")
+            positive = r.head(lit) != "not"
+            if not positive:
+                if len(lit) != 2:
+                    raise r.error(lit, "'not' takes one argument")
+                lit = r.slist(lit[1], "an atom")
+            if r.head(lit) == "=":
+                raise r.error(item, "unsupported feature: timed initial fluents ('(at TIME (= ...))')")
+            when = float(item[1].text)
+            if when < 0:
+                raise r.error(item[1], f"a timed literal's time must not be negative, found {item[1].text}")
+            tils.append(ast.TimedLiteral(when, scope.atom(lit, {}), positive))
         elif op == "not":
             continue  # closed world: negative initial facts say nothing new
         else:
@@ -440,7 +483,8 @@ def parse_problem(text: str, source: str = "<problem>", domain: ast.Domain | Non
         if len(metric_node) != 3 or r.word(metric_node[1], "minimize/maximize") not in ("minimize", "maximize"):
             raise r.error(metric_node, "expected (:metric minimize|maximize EXPR)")
         metric = ast.Metric(metric_node[1].text, scope.expr(metric_node[2], {}))
-    return ast.Problem(name, domain_name, tuple(objects), tuple(atoms), fluents, goal, metric, source, reqs)
+    return ast.Problem(name, domain_name, tuple(objects), tuple(atoms), fluents, goal, metric, source, reqs,
+                       tuple(tils))
 
 
 class _LooseScope(_Scope):

@@ -96,11 +96,13 @@ class RelaxedPlanHeuristic:
                 for _, eff in snap.effect.conditional:
                     adds |= eff.add
                     ne += list(eff.num)
+            ne += [("increase", f, ("*", r, ("d",))) for f, r in a.rates]  # relaxed: all by the end
             self.start_add.append(tuple(sa))
             self.end_add.append(tuple(ea))
             self.num_eff.append(tuple(ne))
             self.end_num.append(tuple(a.end.effect.num) + tuple(
-                x for _, eff in a.end.effect.conditional for x in eff.num))
+                x for _, eff in a.end.effect.conditional for x in eff.num)
+                + tuple(("increase", f, ("*", r, ("d",))) for f, r in a.rates))
             const = all(x[0] == "c" for _, x in a.duration)
             self.dur_const.append(task.duration_bounds(a, ()) if const else None)
         self.goal = tuple(task.goal.pos) + tuple(cid(c) for c in task.goal.num)
@@ -186,10 +188,11 @@ class RelaxedPlanHeuristic:
             return None
         return max(lo, 0.001), hi
 
-    def __call__(self, atoms, values, running, now: float = 0.0):
+    def __call__(self, atoms, values, running, now: float = 0.0, tils=()):
         """(h_ff, h_time, preferred ids, running-needed flag, relaxed plan in time order).
 
-        h_ff is inf at dead ends.
+        h_ff is inf at dead ends. ``tils``: (time, atoms added) of timed literals to come;
+        their atoms arrive by waiting (like a running action's end, they set the flag).
 
         ``running``: sequence of (end_time, action_id, duration).
         """
@@ -281,6 +284,13 @@ class RelaxedPlanHeuristic:
             for p in self.end_add[i]:
                 if te < ftime[p]:
                     ftime[p], sup[p] = te, -2 - i
+                    heapq.heappush(heap, (te, p))
+
+        for t_lit, adds in tils:
+            te = max(0.0, t_lit - now)
+            for p in adds:
+                if te < ftime[p]:
+                    ftime[p], sup[p] = te, -2 - self.n_actions - 1
                     heapq.heappush(heap, (te, p))
 
         for i in self.no_pre:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..task import EPSILON, Task, apply
+from ..task import EPSILON, Condition, Effect, Snap, Task, advance_values, apply, evaluate
 
 SEP = "sep"  # marks an ordering edge: EPSILON, plus 1 us after an off-grid time (safe printing)
 
@@ -28,16 +28,30 @@ def _on_grid(t: float) -> bool:
 
 @dataclass(frozen=True)
 class Happening:
-    kind: str  # "start" | "end" | "inst"
+    kind: str  # "start" | "end" | "inst" | "til" (action: the index in task.tils)
     action: int
     time: float
     duration: float
     fixed: bool = False  # the end of an action already running when planning began
 
 
+def til_snap(task: Task, i: int) -> Snap:
+    """Timed-literal happening ``i`` as a snap (it writes its atoms; an empty one past the last)."""
+    if i >= len(task.tils):
+        return Snap(Condition(), Effect())
+    eff = task.tils[i][1]
+    return Snap(Condition(), eff, writes_atoms=eff.add | eff.delete)
+
+
+def _snap_of(task: Task, h: Happening) -> Snap:
+    if h.kind == "til":
+        return til_snap(task, h.action)
+    return task.actions[h.action].end if h.kind == "end" else task.actions[h.action].start
+
+
 def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happening]:
     """Earliest start times that keep every interfering pair in order (see module doc)."""
-    snaps = [task.actions[h.action].start if h.kind != "end" else task.actions[h.action].end for h in seq]
+    snaps = [_snap_of(task, h) for h in seq]
     n = len(seq)
     preds: list[list[tuple[int, object]]] = [[] for _ in range(n)]
     start_of: dict[int, int] = {}
@@ -75,23 +89,43 @@ def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happeni
     return [Happening(h.kind, h.action, t, h.duration, h.fixed) for h, t in zip(seq, times)]
 
 
-def check(task: Task, seq: list[Happening], atoms=None, values=None, running=()) -> str | None:
+def check(task: Task, seq: list[Happening], atoms=None, values=None, running=(), til_from: int = 0) -> str | None:
     """None if the timed happenings are valid from the given state, else the first failure.
 
-    ``running``: (end_time, action, duration) of actions already running at the start.
+    ``running``: (end_time, action, duration) of actions already running at the start;
+    timed literals from ``til_from`` on that ``seq`` lacks are added at their times.
+    Continuous change moves the fluents between happenings; over-all conditions are
+    checked at both ends of each interval (the change is linear).
     """
     atoms = task.init_atoms if atoms is None else atoms
     values = task.init_values if values is None else values
     active: dict[int, tuple[float, float]] = {a: (d, e - d) for e, a, d in running}
+    have = {h.action for h in seq if h.kind == "til"}
+    seq = list(seq) + [Happening("til", k, task.tils[k][0], 0.0, fixed=True)
+                       for k in range(til_from, len(task.tils)) if k not in have]
     events = sorted(seq, key=lambda h: h.time)
     last: list[tuple[float, object]] = []
+    clock = events[0].time if events else 0.0
     for h in events:
-        act = task.actions[h.action]
-        snap = act.end if h.kind == "end" else act.start
+        snap = _snap_of(task, h)
+        if task.continuous and h.time > clock:
+            rates = [(f, evaluate(r, values, d)) for a, (d, _) in active.items() for f, r in task.actions[a].rates]
+            values = advance_values(values, rates, h.time - clock)
+            for a, (d, _) in active.items():
+                if not task.actions[a].invariant.test(atoms, values, d):
+                    return f"{task.actions[a].label()} over-all condition broken before {h.time:.6f}"
+        clock = max(clock, h.time)
         for t, other in last:
             if h.time - t < EPSILON - 1e-6 and snap.interferes(other) and other is not snap:
-                return f"{act.label()} {h.kind} at {h.time:.6f} interferes with a happening at {t:.6f}"
+                return f"happening {h.kind} at {h.time:.6f} interferes with a happening at {t:.6f}"
         last = [(t, s) for t, s in last if h.time - t < EPSILON] + [(h.time, snap)]
+        if h.kind == "til":
+            atoms, values = apply(snap.effect, atoms, values)
+            for a, (d, _) in active.items():
+                if not task.actions[a].invariant.test(atoms, values, d):
+                    return f"{task.actions[a].label()} over-all condition broken at {h.time:.6f}"
+            continue
+        act = task.actions[h.action]
         if h.kind == "start":
             if h.action in active:
                 return f"{act.label()} starts at {h.time:.6f} while already running"
@@ -100,6 +134,8 @@ def check(task: Task, seq: list[Happening], atoms=None, values=None, running=())
                 return f"{act.label()} duration {h.duration} outside [{lo}, {hi}]"
         if not snap.condition.test(atoms, values, h.duration):
             return f"{act.label()} {h.kind} condition fails at {h.time:.6f}"
+        if h.kind == "end" and act.end_duration and not act.end_duration_ok(values, h.duration):
+            return f"{act.label()} duration {h.duration} breaks an at-end duration constraint"
         atoms, values = apply(snap.effect, atoms, values, h.duration)
         if h.kind == "start" and act.durative:
             active[h.action] = (h.duration, h.time)

@@ -22,9 +22,19 @@ import time as _time
 
 from ..plan import Plan, Step
 from ..state import State
-from ..task import EPSILON, TOLERANCE, Condition, Task, apply, evaluate, fluents_of, uses_duration
+from ..task import (
+    EPSILON,
+    TOLERANCE,
+    Condition,
+    Task,
+    advance_values,
+    apply,
+    evaluate,
+    fluents_of,
+    uses_duration,
+)
 from .heuristic import INF, RelaxedPlanHeuristic, linear_in
-from .schedule import Happening, check, compress
+from .schedule import Happening, check, compress, til_snap
 
 
 class NoPlanError(Exception):
@@ -42,15 +52,19 @@ class Timeout(NoPlanError):
 
 
 class Node:
-    __slots__ = ("atoms", "values", "running", "time", "recent", "parent", "step")
+    """``til``: how many of the task's timed-literal happenings have happened."""
 
-    def __init__(self, atoms, values, running, time, recent, parent, step):
+    __slots__ = ("atoms", "values", "running", "time", "recent", "parent", "step", "til")
+
+    def __init__(self, atoms, values, running, time, recent, parent, step, til=0):
         self.atoms, self.values, self.running, self.time = atoms, values, running, time
-        self.recent, self.parent, self.step = recent, parent, step
+        self.recent, self.parent, self.step, self.til = recent, parent, step, til
 
     def key(self):
-        return (self.atoms, self.values,
-                tuple((a, round(e - self.time, 6), d) for e, a, d, _ in self.running))
+        running = tuple((a, round(e - self.time, 6), d) for e, a, d, _ in self.running)
+        if self.til:  # what is still to come depends on the clock
+            return (self.atoms, self.values, running, self.til, round(self.time, 6))
+        return (self.atoms, self.values, running)
 
 
 class Searcher:
@@ -67,11 +81,14 @@ class Searcher:
                 self.by_atom.setdefault(min(pos), []).append(a.index)
             else:
                 self.free.append(a.index)
-        # duration-dependent numeric effects, for choosing durations
+        # duration-dependent numeric effects, for choosing durations (continuous change too)
         self.dur_effects: dict[int, list] = {}
+        self.tils = task.tils
+        self.continuous = task.continuous
         for a in task.actions:
             effs = [(op, f, e) for snap in (a.start, a.end) for op, f, e in snap.effect.num
                     if uses_duration(e) and op in ("increase", "decrease", "assign")]
+            effs += [("increase", f, ("*", r, ("d",))) for f, r in a.rates]
             if effs:
                 self.dur_effects[a.index] = effs
         # thresholds of conditions on one fluent (f op target): the values worth reaching exactly
@@ -113,6 +130,14 @@ class Searcher:
         lo, hi = self.task.duration_bounds(a, values)
         if not a.durative:
             return [0.0]
+        for op, e in a.end_duration:  # read at the end: today's value is the estimate
+            v = evaluate(e, values)
+            if v != v:
+                return []
+            if op in ("=", ">="):
+                lo = max(lo, v)
+            if op in ("=", "<="):
+                hi = min(hi, v)
         if lo > hi + TOLERANCE or hi <= 0:
             return []
         if hi - lo <= TOLERANCE:
@@ -164,24 +189,59 @@ class Searcher:
                 ds = [ds[1], ds[-1]]
             for d in ds:
                 yield ("start", a.index, d)
-        if node.running:
+        til = self.tils[node.til][0] if node.til < len(self.tils) else INF
+        if node.running and node.running[0][0] < til:
             yield ("end",)
+        elif til < INF:
+            yield ("til",)
+
+    def _advanced(self, node: Node, t: float):
+        """Fluent values at ``t`` under the running actions' continuous change, or None when an
+        over-all condition fails at the end of that interval (linear change: the ends suffice)."""
+        if not self.continuous or t <= node.time:
+            return node.values
+        values = advance_values(node.values, self._rates(node.running, node.values), t - node.time)
+        for _, j, dj, _ in node.running:
+            if not self.task.actions[j].invariant.test(node.atoms, values, dj):
+                return None
+        return values
+
+    def _rates(self, running, values):
+        return [(f, evaluate(r, values, d)) for _, j, d, _ in running for f, r in self.task.actions[j].rates]
 
     def apply(self, node: Node, op) -> Node | None:
         """The successor, or None when the happening breaks a condition or separation."""
         task = self.task
-        if op[0] == "end":
+        til = self.tils[node.til][0] if node.til < len(self.tils) else INF
+        n_til = node.til
+        if op[0] == "til":
+            t, eff = self.tils[node.til]
+            if node.running and node.running[0][0] < t - TOLERANCE:
+                return None
+            snap = til_snap(task, node.til)
+            for tr, j, kind in node.recent:
+                if t - tr < EPSILON - 1e-6 and _snap(task, j, kind).interferes(snap):
+                    return None
+            values = self._advanced(node, max(t, node.time))
+            if values is None:
+                return None
+            atoms, values = apply(eff, node.atoms, values)
+            t, i, d, kind, running, n_til = max(t, node.time), node.til, 0.0, "til", node.running, n_til + 1
+        elif op[0] == "end":
             end, i, d, s = node.running[0]
             a = task.actions[i]
             t = end
-            if t < node.time - TOLERANCE:
+            if t < node.time - TOLERANCE or t > til + TOLERANCE:
                 return None
             for tr, j, kind in node.recent:
                 if t - tr < EPSILON - 1e-6 and _snap(task, j, kind).interferes(a.end):
                     return None
-            if not a.end.condition.test(node.atoms, node.values, d):
+            values = self._advanced(node, t)
+            if values is None or not a.end.condition.test(node.atoms, values, d):
                 return None
-            atoms, values = apply(a.end.effect, node.atoms, node.values, d)
+            if a.end_duration and not a.end_duration_ok(values, d):
+                return None
+            atoms, values = apply(a.end.effect, node.atoms, values, d)
             running = node.running[1:]
             kind = "end"
         else:
@@ -193,9 +253,15 @@ class Searcher:
                     t = max(t, tr + EPSILON)
             if node.running and t > node.running[0][0] + TOLERANCE:
                 return None
-            if a.start.condition.num and not a.start.condition.test(node.atoms, node.values, d):
+            if t > til - (EPSILON if til_snap(task, node.til).interferes(a.start) else TOLERANCE):
+                return None  # the timed literal comes first
+            values = self._advanced(node, t)
+            if values is None:
                 return None
-            atoms, values = apply(a.start.effect, node.atoms, node.values, d)
+            if (a.start.condition.num or a.start.condition.formula) and \
+                    not a.start.condition.test(node.atoms, values, d):
+                return None
+            atoms, values = apply(a.start.effect, node.atoms, values, d)
             if a.durative:
                 if not a.invariant.test(atoms, values, d):
                     return None
@@ -207,14 +273,24 @@ class Searcher:
             if not task.actions[j].invariant.test(atoms, values, dj):
                 return None
         recent = tuple(r for r in node.recent if t - r[0] < EPSILON) + ((t, i, kind),)
-        return Node(atoms, values, running, t, recent, node, (kind, i, t, d))
+        return Node(atoms, values, running, t, recent, node, (kind, i, t, d), n_til)
 
     def is_goal(self, node: Node) -> bool:
-        return not node.running and self.task.goal.test(node.atoms, node.values)
+        """Nothing running, and the goal holds once the timed literals still to come have
+        happened (VAL checks the goal after them: they are steps of the plan)."""
+        if node.running:
+            return False
+        atoms = node.atoms
+        for _, eff in self.tils[node.til:]:
+            atoms, _ = apply(eff, atoms, node.values)
+        return self.task.goal.test(atoms, node.values)
 
     def evaluate(self, node: Node):
         self.evaluated += 1
         run = [(e, a, d) for e, a, d, _ in node.running]
+        if node.til < len(self.tils):
+            return self.h(node.atoms, node.values, run, node.time,
+                          tils=[(t, eff.add) for t, eff in self.tils[node.til:]])
         return self.h(node.atoms, node.values, run, node.time)
 
     # ----------------------------------------------------------------- search
@@ -248,7 +324,7 @@ class Searcher:
                 # most promising first: the climb stops at the first better child
                 rank = {a: r for r, a in enumerate(h[4])}
                 ops = sorted(self.successors(node, set(h[2]) if helpful_only else None),
-                             key=lambda op: (-1 if h[3] else len(rank)) if op[0] == "end"
+                             key=lambda op: (-1 if h[3] else len(rank)) if op[0] != "start"
                              else rank.get(op[1], len(rank) + 1))
                 for op in ops:
                     child = self.apply(node, op)
@@ -322,18 +398,22 @@ class Searcher:
                     best_h, boost = hc[0], 1000
                 entry = (key(child, hc), child, hc)
                 heapq.heappush(queues[1], entry)
-                if (op[0] == "end" and (h[3] or not preferred)) or (op[0] == "start" and op[1] in preferred):
+                if (op[0] != "start" and (h[3] or not preferred)) or (op[0] == "start" and op[1] in preferred):
                     heapq.heappush(queues[0], entry)
         return None, True
 
 
 def _snap(task: Task, i: int, kind: str):
+    if kind == "til":
+        return til_snap(task, i)
     return task.actions[i].end if kind == "end" else task.actions[i].start
 
 
 def _root(task: Task, state: State | None) -> tuple[Node, list[Happening]]:
     if state is None:
         return Node(task.init_atoms, task.init_values, (), 0.0, (), None, None), []
+    # timed literals before the state's time have happened: the state already shows them
+    past = sum(1 for t, _ in task.tils if t < state.time - TOLERANCE)
     atoms = frozenset(task.atom_index[a] for a in state.atoms if a in task.atom_index)
     values = tuple(state.fluents.get(f, math.nan) for f in task.fluents)
     running, fixed, recent = [], [], []
@@ -344,14 +424,14 @@ def _root(task: Task, state: State | None) -> tuple[Node, list[Happening]]:
         fixed.append(Happening("end", a.index, end, end - r.start, fixed=True))
         if state.time - r.start < EPSILON:
             recent.append((r.start, a.index, "start"))
-    return Node(atoms, values, tuple(sorted(running)), state.time, tuple(recent), None, None), fixed
+    return Node(atoms, values, tuple(sorted(running)), state.time, tuple(recent), None, None, past), fixed
 
 
 def _extract(node: Node) -> list[Happening]:
     out = []
     while node.step is not None:
         kind, i, t, d = node.step
-        out.append(Happening(kind, i, t, d))
+        out.append(Happening(kind, i, t, d, fixed=kind == "til"))
         node = node.parent
     return out[::-1]
 
@@ -372,10 +452,11 @@ def _finish(task, searcher, root, fixed, goal) -> tuple[Plan, float]:
     run = [(e, a, d) for e, a, d, _ in root.running]
     full = _merge_fixed(seq, fixed)
     squeezed = compress(task, full, root.time)
-    if check(task, squeezed, root.atoms, root.values, run) is None:
+    if check(task, squeezed, root.atoms, root.values, run, root.til) is None:
         full = squeezed
     plan = _to_plan(task, full)
-    return plan, max([h.time + (h.duration if h.kind == "start" else 0) for h in full] + [root.time])
+    return plan, max([h.time + (h.duration if h.kind == "start" else 0) for h in full if h.kind != "til"]
+                     + [root.time])
 
 
 def _merge_fixed(seq: list[Happening], fixed: list[Happening]) -> list[Happening]:

@@ -1,0 +1,6 @@
+(define (problem adl-1) (:domain adl-rooms)
+ (:objects hall kitchen store - room key - item)
+ (:init (at hall) (connected hall kitchen) (connected kitchen store) (in key kitchen)
+        (key-for key store) (locked store) (dark kitchen))
+ (:goal (and (sealed) (clean hall)
+             (forall (?r - room) (imply (locked ?r) (exists (?i - item) (carrying ?i)))))))

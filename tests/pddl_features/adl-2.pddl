@@ -1,0 +1,6 @@
+(define (problem adl-2) (:domain adl-rooms)
+ (:objects a b c d - room k1 k2 - item)
+ (:init (at a) (connected a b) (connected b c) (connected c d) (in k1 b) (in k2 d)
+        (key-for k1 c) (key-for k2 a) (locked c) (dark b) (dark d))
+ (:goal (and (sealed) (forall (?r - room) (or (clean ?r) (locked ?r)))
+             (carrying k2) (not (and (at a) (dusty))))))

@@ -1,0 +1,7 @@
+(define (problem rover-1) (:domain rover-battery)
+ (:objects base x y - place)
+ (:init (at base) (charger base) (road base x) (road x base) (road x y) (road y x)
+        (= (battery) 30) (= (drain) 2) (= (charge-rate) 5)
+        (= (distance base x) 10) (= (distance x base) 10) (= (distance x y) 15) (= (distance y x) 15))
+ (:goal (and (visited x) (visited y)))
+ (:metric minimize (total-time)))

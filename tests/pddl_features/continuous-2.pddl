@@ -1,0 +1,8 @@
+(define (problem rover-2) (:domain rover-battery)
+ (:objects base x y z - place)
+ (:init (at base) (charger base) (charger y) (road base x) (road x base) (road x y) (road y x)
+        (road y z) (road z y)
+        (= (battery) 25) (= (drain) 1.5) (= (charge-rate) 4)
+        (= (distance base x) 12) (= (distance x base) 12) (= (distance x y) 10) (= (distance y x) 10)
+        (= (distance y z) 20) (= (distance z y) 20))
+ (:goal (and (visited z) (at y))))

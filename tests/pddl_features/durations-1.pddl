@@ -1,0 +1,5 @@
+(define (problem dinner-1) (:domain dinner)
+ (:objects soup - meal)
+ (:init (raw soup) (stove-free) (jokes-left) (= (cook-time soup) 8) (= (patience) 6) (= (served) 0))
+ (:goal (cooked soup))
+ (:metric minimize (total-time)))

@@ -1,0 +1,5 @@
+(define (problem dinner-2) (:domain dinner)
+ (:objects soup stew - meal)
+ (:init (raw soup) (raw stew) (stove-free) (jokes-left) (= (cook-time soup) 5) (= (cook-time stew) 9)
+        (= (patience) 10) (= (served) 0))
+ (:goal (and (cooked soup) (cooked stew) (>= (served) 2))))

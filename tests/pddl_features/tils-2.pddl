@@ -1,0 +1,4 @@
+(define (problem shopping-2) (:domain shopping)
+ (:objects bread milk eggs - item)
+ (:init (home) (basket-free) (open) (at 7 (not (open))) (at 20 (open)) (at 30 (not (open))))
+ (:goal (and (have bread) (have milk) (have eggs) (home))))
