@@ -9,7 +9,12 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   generated unsolvable ones reported unsolvable;
 - IPC-2002 temporal domains, instances 1-20, 60 s each: every plan valid
   (coverage and makespans are reported);
-- replanning from a mid-execution state of the paper's problem within 100 ms.
+- replanning from a mid-execution state of the paper's problem within 100 ms;
+- the modelling features beyond PDDL 2.1's core (ADL conditions and conditional
+  effects, timed initial literals, at start/at end duration constraints, linear
+  continuous change: ``tests/pddl_features``): every solvable problem solved within
+  10 s with a valid plan, the unsolvable one reported unsolvable; with VAL, its
+  verdicts and ours agree on each plan and on ``--feature-mutants`` mutants of it.
 
     python bench/bench_planner.py            # everything (IPC part: up to 2 h)
     python bench/bench_planner.py --quick    # a subset: IPC instances 1-3, 20 s each
@@ -42,6 +47,8 @@ from planner.state import State  # noqa: E402
 from planner.validate import validate  # noqa: E402
 
 SQUIRREL = REPO / "planner" / "domains" / "squirrel_emotion"
+FEATURES = REPO / "tests" / "pddl_features"
+FEATURE_UNSOLVABLE = {"tils-closed"}
 PDDL_ROOT = Path(os.environ.get("SER_SHARED", REPO.parent / "shared")) / "pddl" / "ipc-2002"
 IPC_DOMAINS = ["driverlog-time-simple-automatic", "driverlog-time-automatic",
                "satellite-time-simple-automatic", "satellite-time-automatic",
@@ -77,12 +84,15 @@ def mutations(plan_text: str, n: int, rng: random.Random) -> list[str]:
         ls = list(lines)
         i = rng.randrange(len(ls))
         t, rest = ls[i].split(":", 1)
-        kind = rng.choice(["shift", "drop", "duration", "swap"])
+        kind = rng.choice(["shift", "drop", "duration", "swap", "nudge"])
         if kind == "drop" and len(ls) > 1:
             del ls[i]
         elif kind == "duration" and "[" in rest:
             head, d = rest.rsplit("[", 1)
             ls[i] = f"{t}:{head}[{float(d.rstrip(']')) * rng.choice([0.5, 0.9, 1.1, 2.0]):.3f}]"
+        elif kind == "nudge" and "[" in rest:  # a duration just across a bound
+            head, d = rest.rsplit("[", 1)
+            ls[i] = f"{t}:{head}[{max(0.001, float(d.rstrip(']')) + rng.choice([-1, -0.01, -0.002, 0.002, 0.01, 1])):.3f}]"
         elif kind == "swap" and len(ls) > 1:
             j = rng.randrange(len(ls))
             ti, tj = ls[i].split(":", 1)[0], ls[j].split(":", 1)[0]
@@ -298,6 +308,37 @@ def bench_replan(checker: Checker, rng, paper_plan: Plan | None) -> list[Row]:
     return rows
 
 
+def bench_features(checker: Checker, rng, n_mutants: int, limit: float = 10.0) -> list[Row]:
+    """Each feature problem planned (first plan) and cross-checked, with more mutants."""
+    rows: list[Row] = []
+    saved, checker.n_mutants = checker.n_mutants, n_mutants
+    try:
+        for pp in sorted(FEATURES.glob("*-*.pddl")):
+            if pp.name.endswith("-domain.pddl"):
+                continue
+            name = pp.stem
+            dp = FEATURES / f"{name.split('-')[0]}-domain.pddl"
+            domain, problem = _load(dp, pp)
+            t0 = time.perf_counter()
+            try:
+                p = plan(ground(domain, problem), time_limit=limit)
+            except NoPlanError as exc:
+                s = time.perf_counter() - t0
+                expected = name in FEATURE_UNSOLVABLE and isinstance(exc, Unsolvable)
+                _add(rows, Row("features", name, type(exc).__name__, s, None, "unsolvable"
+                               if name in FEATURE_UNSOLVABLE else f"<= {limit:g} s", expected))
+                continue
+            s = time.perf_counter() - t0
+            ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+            if name in FEATURE_UNSOLVABLE:
+                ok, note = False, "a plan for an unsolvable problem"
+            _add(rows, Row("features", name, "valid" if ok else "INVALID", s, p.makespan,
+                           f"<= {limit:g} s", ok and s <= limit, note))
+    finally:
+        checker.n_mutants = saved
+    return rows
+
+
 def count_lines(paths: list[Path]) -> int:
     n = 0
     for root in paths:
@@ -342,6 +383,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--only-ipc", action="store_true", help="just the IPC coverage part")
     ap.add_argument("--jobs", type=int, default=1, help="IPC instances planned at once")
     ap.add_argument("--mutants", type=int, default=4, help="mutated plans per plan compared with VAL")
+    ap.add_argument("--feature-mutants", type=int, default=40,
+                    help="mutated plans per feature-test plan compared with VAL (default 40)")
+    ap.add_argument("--only-features", action="store_true", help="just the modelling-feature part")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
@@ -350,15 +394,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"VAL: {val} -t 0.001" if val else "VAL: not on PATH ('validate' / 'Validate'); "
           "plans are checked by planner.validate only")
     rows: list[Row] = []
+    if args.only_features:
+        args.only_ipc = args.no_ipc = True
     paper_row, paper_plan = bench_paper(checker, rng)
     if not args.only_ipc:
         rows.append(paper_row)
+    if not args.only_ipc or args.only_features:
+        rows += bench_features(checker, rng, args.feature_mutants)
     sizes = [(3, 3, 1, 1, False), (6, 4, 2, 1, False), (12, 5, 2, 1, False), (4, 3, 1, 1, True)]
     if not args.quick:
         sizes = [(3, 3, 1, 1, False), (6, 3, 1, 2, False), (6, 4, 2, 1, False), (9, 4, 2, 3, False),
                  (9, 5, 3, 4, False), (12, 3, 2, 5, False), (12, 5, 2, 1, False), (12, 5, 3, 6, False),
                  (4, 3, 1, 1, True), (12, 5, 2, 2, True)]
-    if not args.only_ipc:
+    if not args.only_ipc and not args.only_features:
         with tempfile.TemporaryDirectory() as tmp:
             rows += bench_generated(checker, rng, sizes, 30.0, Path(tmp))
         rows += bench_replan(checker, rng, paper_plan)
@@ -388,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
     if val:
         total = checker.agree + checker.disagree
         print(f"validator vs VAL: {checker.agree}/{total} verdicts agree "
-              f"(plans and {checker.n_mutants} mutants each; ours valid {checker.ours_ok}, VAL valid {checker.val_ok}); "
+              f"(plans, {checker.n_mutants} mutants each and {args.feature_mutants} of each feature plan; ours valid {checker.ours_ok}, VAL valid {checker.val_ok}); "
               f"metric values compared on {checker.metrics} plans")
     missed = [r for r in rows if not r.ok] + ([Row("val", "agreement", "", 0, None, "", False)]
                                                if checker.disagree else [])
