@@ -423,3 +423,24 @@ def test_on_a_wall_clock_a_new_plan_starts_after_the_planner_thought():
     replan = types(log, "replan")[0]
     first = types(log, "dispatch")[0]
     assert replan["latency"] >= 2.0 and first["t"] == pytest.approx(replan["latency"], abs=0.5)
+
+
+def test_continuous_variant_runs_in_the_loop_and_ends_before_the_session(tmp_path):
+    """The generator's continuous PAD variant through the loop: a failed action is
+    replanned, the plan's steps all end before the timed literal that closes the session."""
+    from planner.domains.squirrel_emotion import generate as gen
+    from planner.loop.pddl_model import PddlModel
+    from ser.hookup import SAFE_ACTIONS
+
+    domain, problem = gen.generate(3, 3, 1, seed=1, continuous=True)
+    (tmp_path / "d.pddl").write_text(domain)
+    (tmp_path / "p.pddl").write_text(problem)
+    model = PddlModel.from_files(tmp_path / "d.pddl", tmp_path / "p.pddl", safe_actions=SAFE_ACTIONS,
+                                 time_limit=10.0)
+    assert [t for t, _ in model.task.tils] == [gen.SESSION_PER_TOY * 3]
+    loop, log, summary = run(model, failures=["classify@30"])
+    assert summary["completed"] and summary["replans"]["action_failed"] == 1
+    assert summary["completion_time"] < gen.SESSION_PER_TOY * 3
+    # continuous change is believed at each action's end: pleasure fell during the first move
+    first_end = types(log, "action_end")[0]
+    assert first_end["changed"] and any(k.startswith("pleasure") for k in first_end["changed"])

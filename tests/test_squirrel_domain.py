@@ -8,7 +8,9 @@ from pathlib import Path
 import pytest
 
 from planner.domains.squirrel_emotion import generate as gen
+from planner.ground import ground
 from planner.pddl import ast, parse_domain, parse_problem
+from planner.search import plan
 from planner.validate import validate
 
 HERE = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
@@ -179,3 +181,37 @@ def test_replanning_mid_execution_validates_as_a_whole(paper, fraction):
     result = validate(*paper, whole, observations=[(cut, ("arousal", "c1"), -0.3)])
     assert result.valid, f"{result.failure}\n{whole.to_ipc()}"
     assert result.values[("arousal", "c1")] >= -1e-4  # a task action started after the repair
+
+
+def test_continuous_variant_drifts_over_time_and_closes_the_session():
+    text, problem_text = gen.generate(3, 3, 1, seed=1, continuous=True, session=500)
+    assert text != gen.domain_text(3) and gen.generate(3, 3, 1, seed=1)[0] == gen.domain_text(3)
+    domain, problem = _parse(text, problem_text)
+    assert problem.timed_literals == (ast.TimedLiteral(500.0, ast.Atom("session_open"), False),)
+    move = domain.action("move")
+    drift = [e for e in move.effects if isinstance(e, ast.ForallEffect)
+             and isinstance(e.effects[0], ast.ContinuousEffect)]
+    assert {e.effects[0].fluent.name for e in drift} == {"pleasure", "arousal"}
+    # a social action's child changes by the strategy's rate alone: its own drift is cancelled
+    task = ground(domain, problem)
+    a = task.action_index[("improve-sadness", ("c1",))]
+    net: dict = {}
+    for f, r in a.rates:
+        net[task.fluents[f]] = net.get(task.fluents[f], 0.0) + r[1]
+    assert net[("pleasure", "c1")] == pytest.approx(gen.RATE["++"])
+    assert net[("arousal", "c1")] == pytest.approx(0.0)
+    assert net[("pleasure", "c2")] == pytest.approx(-gen.WAIT_RATE)
+
+
+def test_continuous_variant_is_planned_before_the_session_ends_and_not_after():
+    domain, problem = _parse(*gen.generate(3, 3, 1, seed=1, continuous=True))
+    p = plan(ground(domain, problem), time_limit=20.0)
+    result = validate(domain, problem, p)
+    assert result.valid and p.makespan < 3 * gen.SESSION_PER_TOY
+    # the same plan with the session closing 10 s before its end breaks an over-all condition
+    short = gen.generate(3, 3, 1, seed=1, continuous=True, session=p.makespan - 10)[1]
+    late = validate(domain, parse_problem(short, "short.pddl", domain), p)
+    assert not late.valid and late.kind == "invariant" and "(session_open)" in late.failure
+    # a smaller goal: the planner chooses which toys to sort (here 1 of 3)
+    text, one = gen.generate(3, 3, 1, seed=1, continuous=True, at_least=1)
+    assert "(:goal (>= (sorted) 1))" in one

@@ -44,13 +44,15 @@ class Step:
 
 @dataclass
 class WorldState:
-    """True atoms and numeric fluent values, e.g. ``("arousal", "c1") -> 0.4``."""
+    """True atoms and numeric fluent values, e.g. ``("arousal", "c1") -> 0.4``;
+    ``timed_done``: how many of the model's timed literals this state has seen happen."""
 
     atoms: set[Atom] = field(default_factory=set)
     fluents: dict[FluentKey, float] = field(default_factory=dict)
+    timed_done: int = 0
 
     def copy(self) -> WorldState:
-        return WorldState(set(self.atoms), dict(self.fluents))
+        return WorldState(set(self.atoms), dict(self.fluents), self.timed_done)
 
 
 class NoPlan(Exception):

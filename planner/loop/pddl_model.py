@@ -4,6 +4,12 @@ Conditions and effects are evaluated with the task's own happening semantics
 (:func:`planner.task.apply`, :meth:`planner.task.Condition.test`), so the loop
 executes exactly the model the planner planned with. Plans come from
 :func:`planner.search.plan` started from the believed mid-execution state.
+
+Timed initial literals happen to a state when a step at or after their time is
+checked or applied, or when planning from a later time. Continuous change is
+believed at the end of the action that causes it (rate x duration), so a
+replan from mid-action first adds what has accrued so far, the state the
+planner's continuous semantics expects.
 """
 
 from __future__ import annotations
@@ -80,7 +86,21 @@ class PddlModel:
         atoms, values = self._ids(state)
         return goal.test(atoms, values)
 
+    def _catch_up(self, state: WorldState, t: float) -> None:
+        """Apply the timed literals due by ``t`` that ``state`` has not seen yet."""
+        tils = self.task.tils
+        while state.timed_done < len(tils) and tils[state.timed_done][0] <= t + 1e-9:
+            atoms, values = self._ids(state)
+            self._store(state, *T.apply(tils[state.timed_done][1], atoms, values))
+            state.timed_done += 1
+
+    @staticmethod
+    def _time(step: Step, when: str) -> float | None:
+        return {START: step.start, END: step.start + step.duration}.get(when)
+
     def check(self, state: WorldState, step: Step, when: str) -> str | None:
+        if self.task.tils and self._time(step, when) is not None:
+            self._catch_up(state, self._time(step, when))
         act = self.action(step)
         cond = {START: act.start.condition, OVER_ALL: act.invariant, END: act.end.condition}[when]
         atoms, values = self._ids(state)
@@ -93,9 +113,14 @@ class PddlModel:
         return self.describe_failure(cond, atoms, values, step.duration)
 
     def apply(self, state: WorldState, step: Step, when: str) -> None:
+        if self.task.tils:
+            self._catch_up(state, self._time(step, when))
         act = self.action(step)
         snap = act.start if when == START else act.end
         atoms, values = self._ids(state)
+        if when == END and act.rates:  # the continuous change, all of it, at the end
+            values = T.advance_values(values, [(f, T.evaluate(r, values, step.duration))
+                                               for f, r in act.rates], step.duration)
         atoms, values = T.apply(snap.effect, atoms, values, step.duration)
         self._store(state, atoms, values)
 
@@ -105,7 +130,17 @@ class PddlModel:
         from planner.state import Running, State
 
         task = self.task if goal is self.task.goal else dataclasses.replace(self.task, goal=goal)
-        mid = State(now, frozenset(state.atoms), dict(state.fluents),
+        if task.tils:
+            self._catch_up(state, now - 2e-9)  # the planner takes those before ``now`` as seen
+        fluents = dict(state.fluents)
+        for r in running:  # continuous change accrued so far (believed only at the end)
+            act = self.action(r)
+            for f, rate in act.rates:
+                key = task.fluents[f]
+                if key in fluents:
+                    values = self._ids(state)[1]
+                    fluents[key] += T.evaluate(rate, values, r.duration) * max(0.0, now - r.start)
+        mid = State(now, frozenset(state.atoms), fluents,
                     tuple(Running(r.name, r.args, r.start, r.duration) for r in running))
         try:
             result = search.plan(task, state=mid, time_limit=self.time_limit,

@@ -10,6 +10,12 @@ N children is rendered here, and ``domain.pddl`` beside this file is exactly
 ``python -m planner.domains.squirrel_emotion.generate --toys 12 --children 5 --seed 1 OUT``
 writes ``OUT/domain.pddl`` and ``OUT/problem.pddl``; ``--unsolvable`` makes one
 whose goal cannot be reached (a goal box that stands nowhere).
+
+``--continuous`` renders the variant with continuous PAD dynamics (README,
+"Continuous PAD dynamics"): pleasure and arousal drift at a rate while children
+wait and while task actions run, social actions change their child at a rate over
+their duration, and a timed initial literal ends the session at ``--session``
+seconds; the goal is ``--sort`` toys in their boxes (default: all).
 """
 
 from __future__ import annotations
@@ -33,6 +39,15 @@ RATE = {"+": 0.01, "++": 0.02, "-": 0.01, "--": 0.02}
 #: The level that separates "low" from "high" (the fragment's own threshold).
 HIGH = 0.5
 
+#: Continuous variant: while a task action runs, every child's arousal falls at this rate
+#: (pleasure at TASK_PLEASURE_RATE); while a social action runs, the children it does not
+#: attend wait, and both fall at WAIT_RATE per second.
+TASK_AROUSAL_RATE = 0.001
+WAIT_RATE = 0.001
+#: Continuous variant: seconds of session per toy when --session is not given (a toy's
+#: five task actions take 170 s).
+SESSION_PER_TOY = 220
+
 PAPER_CHILDREN = {"c1": (0.4, 0.4, 0.45), "c2": (1.0, 1.0, 1.0), "c3": (0.83, 0.98, 0.6)}
 
 
@@ -48,9 +63,16 @@ def _nonnegative(children: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _drift() -> str:
+def _drift(continuous: bool = False) -> str:
+    if continuous:
+        return (f"\t\t(forall (?k - child) (decrease (pleasure ?k) (* #t {TASK_PLEASURE_RATE})))\n"
+                f"\t\t(forall (?k - child) (decrease (arousal ?k) (* #t {TASK_AROUSAL_RATE})))")
     return (f"\t\t(forall (?k - child) (at end (decrease (pleasure ?k) "
             f"(* ?duration {TASK_PLEASURE_RATE}))))")
+
+
+def _session(continuous: bool) -> str:
+    return "\n\t\t(over all (session_open))" if continuous else ""
 
 
 def _busy() -> str:
@@ -58,20 +80,20 @@ def _busy() -> str:
 
 
 def _task(name: str, params: str, conditions: str, effects: str, children: list[str],
-          drift: bool = True) -> str:
+          drift: bool = True, continuous: bool = False) -> str:
     return f"""
 (:durative-action {name}
 	:parameters ({params})
 	:duration (= ?duration {TASK_DURATIONS[name]})
 	:condition (and
 {conditions}
-		(at start (not_busy))
+		(at start (not_busy)){_session(continuous)}
 		; a task action waits until no child's state is negative (paper, Sec. 4.1)
 {_nonnegative(children)}
 	)
 	:effect (and
 {_busy()}
-{effects}{chr(10) + _drift() if drift else ""}
+{effects}{chr(10) + _drift(continuous) if drift else ""}
 	)
 )
 """
@@ -127,12 +149,29 @@ SOCIAL = (
 )
 
 
-def _social(a: Social) -> str:
+def _signed(sym: str) -> float:
+    return RATE[sym] if "+" in sym else -RATE[sym]
+
+
+def _social(a: Social, continuous: bool = False) -> str:
     conds = "\n".join(f"\t\t{c}" for c in (*EMOTION[a.emotion], *a.bounds, *a.invariants))
     effs = []
-    for fluent, sym in a.effects:
-        op = "increase" if "+" in sym else "decrease"
-        effs.append(f"\t\t(at end ({op} ({fluent} ?c) (* ?duration {RATE[sym]})))")
+    if continuous:
+        # every child waits (drifts), but the one attended: its change is the strategy's alone
+        rates = {"pleasure": WAIT_RATE, "arousal": WAIT_RATE, "dominance": 0.0}
+        for fluent in ("pleasure", "arousal"):
+            effs.append(f"\t\t(forall (?k - child) (decrease ({fluent} ?k) (* #t {WAIT_RATE})))")
+        change = dict.fromkeys(rates, 0.0) | {f: _signed(sym) for f, sym in a.effects}
+        for fluent in ("pleasure", "arousal", "dominance"):
+            r = round(change[fluent] + rates[fluent], 6)
+            if r:
+                op = "increase" if r > 0 else "decrease"
+                effs.append(f"\t\t({op} ({fluent} ?c) (* #t {abs(r):g}))")
+        conds += "\n\t\t(over all (session_open))"
+    else:
+        for fluent, sym in a.effects:
+            op = "increase" if "+" in sym else "decrease"
+            effs.append(f"\t\t(at end ({op} ({fluent} ?c) (* ?duration {RATE[sym]})))")
     return f"""
 (:durative-action {a.name}
 	:parameters (?c - child)
@@ -149,17 +188,26 @@ def _social(a: Social) -> str:
 """
 
 
-def domain_text(n_children: int = 3) -> str:
-    """The domain for children c1..cN (N >= 1); N = 3 is the paper's."""
+def domain_text(n_children: int = 3, continuous: bool = False) -> str:
+    """The domain for children c1..cN (N >= 1); N = 3 is the paper's.
+
+    ``continuous``: the variant with continuous PAD dynamics and a session end.
+    """
     if n_children < 1:
         raise ValueError("at least one child")
     kids = child_names(n_children)
     gain = TASK_DURATIONS["kid_give"] * 0.005
+    c = continuous
+    variant = "\n;; Continuous PAD dynamics (#t) and a session that a timed literal ends." if c else ""
+    name = "squirrel_emotion_continuous" if c else "squirrel_emotion"
+    extra_req = " :continuous-effects :timed-initial-literals" if c else ""
+    extra_pred = "\n\t(session_open)\n\t(goal_box ?o - object ?b - box)" if c else ""
+    extra_func = "\n\t(sorted)" if c else ""
     head = f""";; Emotion-aware toy sorting (Charisi et al.), reconstructed from the paper's
 ;; fragment and its two tables; generated by generate.py for {n_children} children.
-;; Decisions and fixes of the fragment: README.md beside this file.
-(define (domain squirrel_emotion)
-(:requirements :typing :durative-actions :duration-inequalities :fluents :conditional-effects)
+;; Decisions and fixes of the fragment: README.md beside this file.{variant}
+(define (domain {name})
+(:requirements :typing :durative-actions :duration-inequalities :fluents :conditional-effects{extra_req})
 (:types robot child waypoint box object)
 (:constants {" ".join(kids)} - child)
 (:predicates
@@ -170,37 +218,39 @@ def domain_text(n_children: int = 3) -> str:
 	(in_box ?b - box ?o - object)
 	(holding ?v - robot ?o - object)
 	(gripper_empty ?v - robot)
-	(not_busy)
+	(not_busy){extra_pred}
 )
 (:functions
 	(pleasure ?c - child)
 	(arousal ?c - child)
-	(dominance ?c - child)
+	(dominance ?c - child){extra_func}
 )
 """
     parts = [head, ";; ---- social strategies (Table 2, non-zero cells), on one child ----"]
-    parts += [_social(a) for a in SOCIAL]
+    parts += [_social(a, c) for a in SOCIAL]
     parts.append(";; ---- task actions: they lower every child's pleasure ----")
     parts.append(_task(
         "move", "?v - robot ?from ?to - waypoint",
         "\t\t(at start (robot_at ?v ?from))",
-        "\t\t(at start (not (robot_at ?v ?from)))\n\t\t(at end (robot_at ?v ?to))", kids))
+        "\t\t(at start (not (robot_at ?v ?from)))\n\t\t(at end (robot_at ?v ?to))", kids, continuous=c))
     parts.append(_task(
         "classify", "?v - robot ?o - object ?wp - waypoint",
         "\t\t(over all (robot_at ?v ?wp))\n\t\t(at start (object_at ?o ?wp))",
-        "\t\t(at end (classified ?o))", kids))
+        "\t\t(at end (classified ?o))", kids, continuous=c))
     parts.append(_task(
         "pickup", "?v - robot ?o - object ?wp - waypoint",
         "\t\t(over all (robot_at ?v ?wp))\n\t\t(at start (object_at ?o ?wp))\n"
         "\t\t(at start (gripper_empty ?v))",
         "\t\t(at start (not (object_at ?o ?wp)))\n\t\t(at start (not (gripper_empty ?v)))\n"
-        "\t\t(at end (holding ?v ?o))", kids))
+        "\t\t(at end (holding ?v ?o))", kids, continuous=c))
     parts.append(_task(
         "tidy", "?v - robot ?o - object ?b - box ?wp - waypoint",
         "\t\t(over all (robot_at ?v ?wp))\n\t\t(at start (box_at ?b ?wp))\n"
-        "\t\t(at start (holding ?v ?o))\n\t\t(at start (classified ?o))",
+        "\t\t(at start (holding ?v ?o))\n\t\t(at start (classified ?o))"
+        + ("\n\t\t(at start (goal_box ?o ?b))" if c else ""),
         "\t\t(at start (not (holding ?v ?o)))\n\t\t(at end (in_box ?b ?o))\n"
-        "\t\t(at end (gripper_empty ?v))", kids))
+        "\t\t(at end (gripper_empty ?v))" + ("\n\t\t(at end (increase (sorted) 1))" if c else ""),
+        kids, continuous=c))
     bound = round(1 - gain, 6)
     parts.append(_task(
         "kid_give", "?c - child ?v - robot ?o - object ?robot_wp ?object_wp - waypoint",
@@ -211,34 +261,49 @@ def domain_text(n_children: int = 3) -> str:
         f" (at start (<= (dominance ?c) {bound:g}))",
         "\t\t(at start (not (gripper_empty ?v)))\n\t\t(at end (holding ?v ?o))\n"
         "\t\t(at start (not (object_at ?o ?object_wp)))\n"
-        "\t\t(at end (increase (pleasure ?c) (* ?duration 0.005)))\n"
-        "\t\t(at end (increase (arousal ?c) (* ?duration 0.005)))\n"
-        "\t\t(at end (increase (dominance ?c) (* ?duration 0.005)))", kids, drift=False))
+        + ("".join(f"\t\t(increase ({f} ?c) (* #t 0.005))" + ("\n" if f != "dominance" else "")
+                   for f in ("pleasure", "arousal", "dominance")) if c else
+           "\t\t(at end (increase (pleasure ?c) (* ?duration 0.005)))\n"
+           "\t\t(at end (increase (arousal ?c) (* ?duration 0.005)))\n"
+           "\t\t(at end (increase (dominance ?c) (* ?duration 0.005)))"), kids, drift=False, continuous=c))
     parts.append(")\n")
     return "\n".join(parts)
 
 
 def problem_text(name: str, toys: list[str], boxes: list[str], goal: dict[str, str],
                  children: dict[str, tuple[float, float, float]],
-                 box_places: dict[str, str] | None = None, metric: bool = False) -> str:
+                 box_places: dict[str, str] | None = None, metric: bool = False,
+                 session_end: float | None = None, at_least: int | None = None) -> str:
     """A problem: each toy at its own waypoint, each box at its own, the robot at kenny_wp.
 
     ``box_places`` maps a box to its waypoint; a box left out stands nowhere.
+    ``session_end`` makes the continuous variant's problem: the session closes then
+    (a timed initial literal) and the goal is ``at_least`` toys (default all) sorted,
+    each into its own goal box.
     """
+    continuous = session_end is not None
     box_places = {b: f"{b}_wp" for b in boxes} if box_places is None else box_places
     wps = ["kenny_wp", *(f"{t}_wp" for t in toys), *(f"{b}_wp" for b in boxes)]
-    lines = [f"(define (problem {name})", "(:domain squirrel_emotion)", "(:objects",
+    domain_name = "squirrel_emotion_continuous" if continuous else "squirrel_emotion"
+    lines = [f"(define (problem {name})", f"(:domain {domain_name})", "(:objects",
              f"\t{' '.join(toys)} - object", f"\t{' '.join(boxes)} - box", "\tkenny - robot",
              f"\t{' '.join(wps)} - waypoint", ")", "(:init", "\t(not_busy)",
              "\t(robot_at kenny kenny_wp)", "\t(gripper_empty kenny)"]
     lines += [f"\t(box_at {b} {w})" for b, w in box_places.items()]
     lines += [f"\t(object_at {t} {t}_wp)" for t in toys]
+    if continuous:
+        lines += [f"\t(goal_box {t} {goal[t]})" for t in toys]
+        lines += ["\t(= (sorted) 0)", "\t(session_open)",
+                  f"\t(at {session_end:g} (not (session_open)))  ; the play session ends"]
     for c, (p, a, d) in children.items():
         lines += ["", f"\t(= (pleasure {c}) {p:g})", f"\t(= (arousal {c}) {a:g})",
                   f"\t(= (dominance {c}) {d:g})"]
-    lines += [")", "(:goal (and"]
-    lines += [f"\t(in_box {goal[t]} {t})" for t in toys]
-    lines.append("))")
+    if continuous and at_least is not None and at_least < len(toys):  # the planner picks which
+        lines += [")", f"(:goal (>= (sorted) {at_least}))"]
+    else:
+        lines += [")", "(:goal (and"]
+        lines += [f"\t(in_box {goal[t]} {t})" for t in toys]
+        lines.append("))")
     if metric:
         lines.append("(:metric minimize (total-time))")
     lines.append(")")
@@ -273,13 +338,21 @@ def random_child(rng: random.Random) -> tuple[float, float, float]:
 
 
 def generate(toys: int, children: int, boxes: int = 1, seed: int = 0,
-             unsolvable: bool = False) -> tuple[str, str]:
-    """(domain text, problem text) of a random instance; solvable unless ``unsolvable``."""
+             unsolvable: bool = False, continuous: bool = False, session: float | None = None,
+             at_least: int | None = None) -> tuple[str, str]:
+    """(domain text, problem text) of a random instance; solvable unless ``unsolvable``.
+
+    ``continuous``: the variant with continuous PAD dynamics, a session that ends at
+    ``session`` seconds (default SESSION_PER_TOY per toy) and ``at_least`` toys to sort;
+    it is not solvable by construction (README).
+    """
     inst = instance(toys, children, boxes, seed, unsolvable)
-    tag = "u" if unsolvable else "s"
+    tag = ("u" if unsolvable else "s") + ("_cont" if continuous else "")
     name = f"squirrel_t{toys}_c{children}_b{boxes}_s{seed}_{tag}"
-    return domain_text(children), problem_text(name, inst.toys, inst.boxes, inst.goal,
-                                               inst.children, inst.box_places)
+    end = (session if session is not None else SESSION_PER_TOY * toys) if continuous else None
+    return domain_text(children, continuous), problem_text(name, inst.toys, inst.boxes, inst.goal,
+                                                           inst.children, inst.box_places,
+                                                           session_end=end, at_least=at_least)
 
 
 @dataclass
@@ -367,13 +440,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--paper", action="store_true", help="write the paper's domain and problem")
     ap.add_argument("--witness", action="store_true",
                     help="also write witness.plan, the constructive plan (README)")
+    ap.add_argument("--continuous", action="store_true",
+                    help="continuous PAD dynamics and a session end (README, 'Continuous PAD dynamics')")
+    ap.add_argument("--session", type=float, help=f"with --continuous: seconds until the session ends "
+                    f"(default {SESSION_PER_TOY} per toy)")
+    ap.add_argument("--sort", type=int, help="with --continuous: toys to sort (default all)")
     args = ap.parse_args(argv)
+    if (args.session is not None or args.sort is not None) and not args.continuous:
+        ap.error("--session and --sort need --continuous")
+    if args.continuous and (args.paper or args.witness):
+        ap.error("--continuous has no paper problem and no witness plan")
     if args.paper:
         domain, problem = domain_text(3), paper_problem_text()
         toys = ["toy1", "toy2", "toy3"]
         inst = Instance(toys, ["box1"], dict.fromkeys(toys, "box1"), PAPER_CHILDREN, {"box1": "box1_wp"})
     else:
-        domain, problem = generate(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
+        domain, problem = generate(args.toys, args.children, args.boxes, args.seed, args.unsolvable,
+                                   args.continuous, args.session, args.sort)
         inst = instance(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "domain.pddl").write_text(domain, encoding="utf-8")
