@@ -2,8 +2,8 @@
 
 The domain depends on the children: the paper declares them as constants
 (``c1 c2 c3``) and every task action requires *every* child's pleasure, arousal
-and dominance to be non-negative. Our parser (like POPF) has no ``forall`` in
-conditions, so those conditions are written once per child; the domain for
+and dominance to be non-negative. POPF has no ``forall`` in conditions (our
+parser has), so those conditions are written once per child; the domain for
 N children is rendered here, and ``domain.pddl`` beside this file is exactly
 ``domain_text(3)``. See README.md for every modelling decision.
 
