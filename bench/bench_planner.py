@@ -399,7 +399,8 @@ def main(argv: list[str] | None = None) -> int:
     paper_row, paper_plan = bench_paper(checker, rng)
     if not args.only_ipc:
         rows.append(paper_row)
-    if not args.only_ipc or args.only_features:
+    features_ran = not args.only_ipc or args.only_features
+    if features_ran:
         rows += bench_features(checker, rng, args.feature_mutants)
     sizes = [(3, 3, 1, 1, False), (6, 4, 2, 1, False), (12, 5, 2, 1, False), (4, 3, 1, 1, True)]
     if not args.quick:
@@ -436,7 +437,8 @@ def main(argv: list[str] | None = None) -> int:
     if val:
         total = checker.agree + checker.disagree
         print(f"validator vs VAL: {checker.agree}/{total} verdicts agree "
-              f"(plans, {checker.n_mutants} mutants each and {args.feature_mutants} of each feature plan; ours valid {checker.ours_ok}, VAL valid {checker.val_ok}); "
+              f"(plans, {checker.n_mutants} mutants each"
+              f"{f' and {args.feature_mutants} of each feature plan' if features_ran else ''}; ours valid {checker.ours_ok}, VAL valid {checker.val_ok}); "
               f"metric values compared on {checker.metrics} plans")
     missed = [r for r in rows if not r.ok] + ([Row("val", "agreement", "", 0, None, "", False)]
                                                if checker.disagree else [])
