@@ -226,7 +226,9 @@ class _Grounder:
     def effects(self, effs, b, out, when: str | None) -> None:
         """Fill out[when] = (add, del, num, conditional)."""
         for e in effs:
-            key = ("e", id(e), when, tuple(b.get(v) for v in self._free(e)))
+            # a conditional effect may own a private atom per ground action: no sharing
+            scope = sorted(b.items()) if _has_when(e) else tuple(b.get(v) for v in self._free(e))
+            key = ("e", id(e), when, tuple(scope))
             got = self._memo.get(key)
             if got is None:
                 fresh: dict = {}
@@ -253,12 +255,21 @@ class _Grounder:
                 inner: dict = {}
                 self.effects(e.effects, b, inner, when)
                 for w, eff in inner.items():
-                    if any(k not in (w, "?") for k in parts):
-                        raise GroundingError("conditional effect whose condition and effect are at different times")
+                    earlier = set(parts) - {w, "?"}
+                    if earlier and (w != "end" or earlier != {"start"}):
+                        raise GroundingError("conditional effect with an 'over all' condition, or whose "
+                                             "condition comes after its effect, is not supported")
                     merged = ([], [], [], [])
-                    for k in parts.values():
-                        for i in range(4):
-                            merged[i].extend(k[i])
+                    for k, v in parts.items():
+                        if k != "start" or not earlier:
+                            for i in range(4):
+                                merged[i].extend(v[i])
+                    if earlier:  # (when (at start c) (at end e)): c is judged at the start, remembered
+                        token = self.atom_id(("when#", str(id(e)), *(f"{k}={v}" for k, v in sorted(b.items()))))
+                        out.setdefault("start", ([], [], [], []))[3].append(
+                            (_cond(parts["start"]), Effect(add=frozenset({token}))))
+                        merged[0].append(token)
+                        out.setdefault("end", ([], [], [], []))[1].append(token)
                     out.setdefault(w, ([], [], [], []))[3].append((_cond(merged), _effect(eff)))
             elif isinstance(e, ast.ContinuousEffect):
                 key = (e.fluent.name, *(b.get(x, x) for x in e.fluent.args))
@@ -439,6 +450,14 @@ def _junction(kind: str, parts: list[tuple]) -> tuple:
 
 def _negated(e: tuple) -> tuple:
     return ("c", -e[1]) if e[0] == "c" else ("neg", e)
+
+
+def _has_when(e) -> bool:
+    if isinstance(e, ast.WhenEffect):
+        return True
+    if isinstance(e, ast.ForallEffect):
+        return any(_has_when(x) for x in e.effects)
+    return isinstance(e, ast.TimedEffect) and _has_when(e.effect)
 
 
 def _has_timed(c) -> bool:

@@ -577,7 +577,8 @@ def _effects(world: _World, ev: _Event, s: _State, out: _Changes,
                 if when not in ("now", ev.part) and not (when == "start" and ev.part == "end"):
                     raise _Invalid("effect", ev.time, f"{ev.label()}: conditional effect with "
                                    f"'{when}' condition is not supported by this validator")
-                world.reads(part, genv, atoms_read, fluents_read)
+                if not (when == "start" and ev.part == "end"):  # read by the start (VAL's mutex)
+                    world.reads(part, genv, atoms_read, fluents_read)
                 live = live and world.holds(part, genv, s if when != "start" or ev.part == "start"
                                             else ev.start_state)
         if not live:
@@ -736,6 +737,12 @@ def _validate(domain: ast.Domain, problem: ast.Problem, steps: list[Step], toler
                 for dc in ev.action.duration:
                     if dc.when == ev.part:
                         world.expr_reads(dc.expr, ev.env, fluents_read)
+            if ev.part == "start":  # conditions of end effects judged at the start are read now
+                for prim in events[ev.index + 1].prims:
+                    for g, genv in prim.guards:
+                        for when, part in _timed_parts(g):
+                            if when == "start":
+                                world.reads(part, genv, atoms_read, fluents_read)
             writes[ev.index] = {}
             reads[ev.index] = (atoms_read, fluents_read)
             if ev.part == "end":

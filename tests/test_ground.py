@@ -92,9 +92,27 @@ def test_undefined_fluent_is_nan_and_fails_conditions():
     assert not go.start.condition.test(task.init_atoms, task.init_values)
 
 
-def test_mixed_time_conditional_effect_is_refused():
+def test_conditional_effect_judged_at_start_takes_effect_at_end():
+    """(when (at start c) (at end e)): a private atom remembers at the start whether c held."""
+    from planner.task import apply
+
     text = DOMAIN.replace("(at end (forall (?p - place) (when (lit ?p) (seen ?p))))",
                           "(when (at start (lit ?b)) (at end (seen ?b)))")
     d = parse_domain(text, "g.pddl")
-    with pytest.raises(GroundingError, match="different times"):
-        ground(d, parse_problem(PROBLEM, "g1.pddl", d))
+    task = ground(d, parse_problem(PROBLEM, "g1.pddl", d))
+    go = next(a for a in task.actions if a.name == "go")
+    (start_guard, start_eff), = go.start.effect.conditional
+    token = next(iter(start_eff.add))
+    assert task.atoms[token][0] == "when#" and token in go.end.effect.delete
+    seen = task.atom_index[("seen", go.args[2])]
+    lit = task.atom_index[("lit", go.args[2])]
+    atoms, values = apply(go.start.effect, frozenset({lit}), task.init_values, 1.0)
+    atoms, values = apply(go.end.effect, atoms - {lit}, values, 1.0)  # lit gone by the end
+    assert seen in atoms and token not in atoms
+    atoms, values = apply(go.start.effect, frozenset(), task.init_values, 1.0)
+    atoms, values = apply(go.end.effect, atoms | {lit}, values, 1.0)  # lit only by the end
+    assert seen not in atoms
+    with pytest.raises(GroundingError, match="over all"):
+        ground(parse_domain(DOMAIN.replace("(at end (forall (?p - place) (when (lit ?p) (seen ?p))))",
+                                           "(when (over all (lit ?b)) (at end (seen ?b)))"), "g.pddl"),
+               parse_problem(PROBLEM, "g1.pddl", d))

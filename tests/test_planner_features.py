@@ -190,3 +190,12 @@ def test_timed_literal_atoms_are_not_static():
     task = ground(domain, problem)
     assert "open" in task.fluent_predicates and [t for t, _ in task.tils] == [12.0, 30.0]
     assert any(a.name == "buy" for a in task.actions)  # reachable only through the literal
+
+
+def test_a_condition_judged_at_the_start_is_read_by_the_start_happening():
+    # the move's (when (at start (not (clean hall))) ...) reads (clean hall) at 3.000, where
+    # the wipe's end writes it: one happening, so VAL's mutex rule refuses it (found by the bench)
+    r = _verdict("adl-1", "0.000: (wipe hall) [3.000]\n3.000: (move hall kitchen) [5.000]\n"
+                          "8.002: (pick key kitchen) [2.000]\n8.002: (wipe kitchen) [3.000]\n"
+                          "11.003: (seal kitchen) [2.000]\n")
+    assert not r.valid and r.kind == "mutex" and "(clean hall)" in r.failure

@@ -1,5 +1,6 @@
 ; ADL conditions (or, imply, exists, forall, not over a conjunction) and conditional
-; effects at start and at end, in a durative domain: a robot cleans rooms, some locked.
+; effects at the end (one of them on a condition judged at the start), in a durative
+; domain: a robot cleans rooms, some locked.
 (define (domain adl-rooms)
  (:requirements :typing :durative-actions :adl)
  (:types room item)
@@ -14,7 +15,7 @@
                   (at start (imply (locked ?to)
                                    (exists (?k - item) (and (carrying ?k) (key-for ?k ?to))))))
   :effect (and (at start (not (at ?from))) (at end (at ?to))
-               (when (at start (not (clean ?from))) (at start (dusty)))
+               (when (at start (not (clean ?from))) (at end (dusty)))
                (when (at end (dark ?to)) (at end (not (dark ?to))))))
  (:durative-action pick
   :parameters (?i - item ?r - room)
