@@ -1,4 +1,4 @@
-"""``ser-segment FILE... [--json] [--frames] [--listen wearer|anyone]``: utterances.
+"""``ser-segment FILE_OR_DIR... [--json] [--frames] [--listen wearer|anyone]``: utterances.
 
 Each file is streamed block by block (memory flat in file length) through
 the listener (the GMM VAD and, by default, the wearer gate: only the
@@ -13,8 +13,8 @@ the narrow-band VAD, and a one-line warning says so.  Text output per file::
 ``--json`` prints one object per file per line:
 ``{"file", "duration", "utterances": [{"start", "end"}], "speech_ratio"}``;
 ``--frames`` adds the 20 ms decisions as a string of 0 and 1 (``"frames"``).
-A bad file gets one line on stderr; the other files are still processed and
-the exit status is 2.
+Folders are walked for audio files, as ``ser-infer`` does. A bad file gets one
+line on stderr; the other files are still processed and the exit status is 2.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ import warnings
 import numpy as np
 
 from ser import audio, segment
-from ser.errors import InputError, cli_guard, report
+from ser.cli.common import add_common, expand_paths
+from ser.errors import EXIT_INPUT_ERROR, InputError, cli_guard, report
 from ser.heap import retain_freed_memory
 from ser.listen import Listener, bandwidth
 from ser.vad import GMMVad
@@ -81,7 +82,7 @@ def format_text(r: dict) -> str:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=COMMAND, description="Find utterances in audio files "
                                  "with the GMM voice-activity detector.")
-    ap.add_argument("files", nargs="+", metavar="FILE")
+    ap.add_argument("files", nargs="+", metavar="FILE_OR_DIR", help="audio files or folders")
     ap.add_argument("--json", action="store_true", help="one JSON object per file per line")
     ap.add_argument("--frames", action="store_true",
                     help="add the 20 ms speech/non-speech decisions as a 0/1 string")
@@ -93,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "or its narrow-band twin for band-limited files)")
     ap.add_argument("--listen", choices=["wearer", "anyone"], default="wearer",
                     help="speech of the microphone's wearer only (default), or of anyone")
+    add_common(ap)
     return ap
 
 
@@ -113,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
 
     listener_for(False)  # a bad --vad-model fails before any file
     status = 0
-    for path in args.files:
+    for path in list(expand_paths(args.files)):  # an empty path fails before any work
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -126,11 +128,11 @@ def main(argv: list[str] | None = None) -> int:
                 report(COMMAND, f"warning: {w.message}")
         except InputError as exc:
             report(COMMAND, exc)
-            status = 2
+            status = EXIT_INPUT_ERROR
             continue
         except OSError as exc:
             report(COMMAND, f"{path}: {exc.strerror or exc}")
-            status = 2
+            status = EXIT_INPUT_ERROR
             continue
         print(json.dumps(r) if args.json else format_text(r), flush=True)
     return status
