@@ -14,9 +14,10 @@ wearer gate, so both use one definition of ground truth and one speaker split:
   pauses 1-6 s between files, so the background comes and goes.  Scaled so the
   background's active level is ``below_db`` under the wearer's active level,
   plus pink noise 25 dB under the wearer.
-* **Cross-talk scenes.** Three children, each with a microphone; every child's
-  voice leaks into the other two microphones 10-20 dB down with a 1-5 ms
-  delay, plus pink noise.  Ground truth per microphone is its wearer's frames.
+* **Cross-talk scenes.** Three children, each with a microphone, each pausing
+  1-8 s between utterances (turns, with overlaps); every child's voice leaks
+  into the other two microphones 10-20 dB down with a 1-5 ms delay, plus pink
+  noise.  Ground truth per microphone is its wearer's frames.
 * **Speaker split.** ``TUNE`` and ``REPORT`` partition the speakers of
   RAVDESS, EmoDB and EMOVO; a scene draws wearer and background from one
   partition only, so no speaker is in both the data tuned on and the data
@@ -122,13 +123,13 @@ def _scale_to(x: np.ndarray, power: float, ref_power: float, below_db: float) ->
 
 
 def wearer_session(root: Path, corpus: str, spk, rng: np.random.Generator,
-                   seconds: float = 200.0) -> vt.Session:
+                   seconds: float = 200.0, gaps: tuple[float, float] = (0.2, 3.0)) -> vt.Session:
     files = speaker_files(root, corpus, spk)
     files = [files[i] for i in rng.permutation(len(files))]
-    # about `seconds` of speech and pauses: files average their length + 1.6 s of pause
-    mean_len = np.mean([audio.info(f).duration for f in files[:10]]) + 1.6
+    # about `seconds` of speech and pauses: files average their length + the mean pause
+    mean_len = np.mean([audio.info(f).duration for f in files[:10]]) + np.mean(gaps)
     k = max(5, min(len(files), int(seconds / mean_len)))
-    return vt.build_session(files[:k], rng, labeller=wearer_labels)
+    return vt.build_session(files[:k], rng, gaps, labeller=wearer_labels)
 
 
 def _pools(root: Path, partition, wearer: tuple, other_corpora: bool) -> list[list[Path]]:
@@ -235,7 +236,9 @@ def build_crosstalk(root: Path, partition, n_scenes: int, seed: int = 11,
     out = []
     for _ in range(n_scenes):
         pick = [speakers[i] for i in rng.choice(len(speakers), size=children, replace=False)]
-        sess = [wearer_session(root, c, s, rng, seconds) for c, s in pick]
+        # children take turns, with overlaps: each pauses 1-8 s, so talks about a third
+        # of the time, and two often talk at once
+        sess = [wearer_session(root, c, s, rng, seconds, (1.0, 8.0)) for c, s in pick]
         n = max(len(s.y) for s in sess)
         clean = [np.pad(s.y, (0, n - len(s.y))) for s in sess]
         labels = [np.pad(s.labels, (0, n // FRAME - len(s.labels))) for s in sess]

@@ -222,7 +222,7 @@ def _mics(gains_db=(-12.0, -15.0)):
     return m1.astype(np.float32), m2.astype(np.float32)
 
 
-def test_attribution_goes_to_the_loudest_microphone():
+def test_a_leaked_utterance_goes_to_the_microphone_it_leaked_from():
     m1, m2 = _mics()
     ct = CrossTalk()
     ct.add("a")
@@ -233,7 +233,7 @@ def test_attribution_goes_to_the_loudest_microphone():
     s2 = next((a, b) for a, b in _spans("c2") if a > s1[1] + 0.5)  # c2 speaks after c1
     s2 = (s2[0], min(s2[1], next(a for a, _ in _spans("c1") if a > s2[0])))
     a = ct.attribute("b", *s1)  # c1's utterance as heard, leaked, on b
-    assert a.owner == "a" and a.crosstalk and a.share > 0.8
+    assert a.owner == "a" and a.crosstalk and a.share < 0.1  # hardly a frame of b's own
     assert a.level_db["a"] > a.level_db["b"] + 10
     assert not ct.attribute("a", *s1).crosstalk
     assert ct.attribute("a", *s2).owner == "b"

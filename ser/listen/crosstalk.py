@@ -2,15 +2,19 @@
 
 Every lapel microphone also hears the other children, 10-20 dB down and a
 few milliseconds late.  The wearer gate (``ser.listen.wearer``) already
-rejects most of that, but a loud neighbour can pass it.  When several
-microphones stream together, the microphone a voice reaches first and
-loudest is its wearer's, so an utterance found on microphone A is A's only
-if A is the loudest microphone in most of its 20 ms frames; otherwise it is
-attributed to the microphone that is, and A's stream drops it.
+rejects most of that, but a loud neighbour, or one heard while the wearer is
+silent, can pass it.  When several microphones stream together, each pair's
+leak is learnt from the recording itself: the level of microphone A under
+microphone B while B is active, at its low end (5th percentile over the last
+``keep_seconds``), is how much of B's voice reaches A.  A frame of an
+utterance on A is A's own when A's level is ``OWN_MARGIN_DB`` above what the
+other microphones' leaks explain; an utterance with too few own frames
+(``OWN_SHARE``) is attributed to the microphone whose leak explains most of
+it, and A's stream drops it before it is classified.
 
-Assumes microphones of one kind at one gain (the levels are compared as
-recorded); a delay of a few ms is far inside a 20 ms frame.  Each
-microphone keeps ``keep_seconds`` of frame energies, so memory is flat.
+Compared as recorded: microphones of one kind (the leak estimate absorbs
+fixed gain differences); a delay of a few ms is far inside a 20 ms frame.
+Memory is flat: ``keep_seconds`` of frame energies per microphone.
 """
 
 from __future__ import annotations
@@ -23,6 +27,10 @@ from ser.listen.levels import frame_energy
 from ser.vad import FRAME, FRAME_SECONDS
 
 KEEP_SECONDS = 120.0
+OWN_MARGIN_DB = 6.0  # own voice: this far above the leaks' sum
+OWN_SHARE = 0.3  # an utterance with fewer own frames is another child's
+LEAK_PERCENTILE = 5.0
+DEFAULT_LEAK_DB = -10.0  # until a pair has 1 s of the other microphone active
 
 
 @dataclass(frozen=True)
@@ -33,7 +41,7 @@ class Attribution:
     owner: str
     start: float
     end: float
-    share: float  # of the utterance's frames in which ``owner``'s microphone is loudest
+    share: float  # of the utterance's frames that are ``mic``'s own voice
     level_db: dict  # each microphone's mean level over the utterance, dB re full scale
 
     @property
@@ -76,6 +84,11 @@ class MicLevels:
             return None
         return self._e[a - self._first:b - self._first]
 
+    @property
+    def first(self) -> int:
+        """The oldest frame still held."""
+        return self._first
+
 
 class CrossTalk:
     """The frame levels of every microphone of a session, and the attribution rule."""
@@ -94,45 +107,38 @@ class CrossTalk:
     def attribute(self, mic: str, start: float, end: float) -> Attribution:
         """Whose is the utterance ``[start, end)`` found on ``mic``?
 
-        Only the frames every microphone has heard are compared; where no other
-        microphone covers the utterance, it stays with ``mic``.
+        Only microphones that have heard the whole utterance are compared; with
+        none, it stays with ``mic``.
         """
         a = int(round(start / FRAME_SECONDS))
         b = max(a + 1, int(round(end / FRAME_SECONDS)))
-        own = self.mics[mic].window(a, b)
-        if own is None:
-            b = min(b, self.mics[mic].frames)
-            own = self.mics[mic].window(a, b)
-        others = {}
-        for name, levels in self.mics.items():
-            if name != mic and own is not None:
-                w = levels.window(a, b)
-                if w is None:  # that microphone is behind: compare what both have
-                    b2 = min(b, levels.frames)
-                    w = levels.window(a, b2)
-                    if w is not None:
-                        w = np.concatenate([w, np.full(b - b2, np.nan)])
-                if w is not None:
-                    others[name] = w
-        if own is None or not others:
-            db = {mic: _db(own) if own is not None else float("nan")}
-            return Attribution(mic, mic, start, end, 1.0, db)
-        names = [mic, *others]
-        stack = np.stack([own, *others.values()])  # (mics, frames)
-        valid = ~np.isnan(stack).any(axis=0)
-        if not valid.any():
-            return Attribution(mic, mic, start, end, 1.0, {mic: _db(own)})
-        loudest = np.argmax(stack[:, valid], axis=0)
-        votes = np.bincount(loudest, minlength=len(names))
-        k = int(np.argmax(votes))  # ties go to the microphone itself (index 0)
-        if votes[k] == votes[0]:
-            k = 0
-        level = {n: _db(stack[i, valid]) for i, n in enumerate(names)}
-        return Attribution(mic, names[k], start, end, float(votes[k] / valid.sum()), level)
+        own = self.mics[mic]
+        b = min(b, own.frames)
+        others = [n for n, lv in self.mics.items()
+                  if n != mic and lv.window(a, b) is not None]
+        if b <= a or own.window(a, b) is None or not others:
+            return Attribution(mic, mic, start, end, 1.0, {})
+        lo = max(own.first, *(self.mics[n].first for n in others))
+        hist = {n: _db(self.mics[n].window(lo, b)) for n in [mic, *others]}
+        u = slice(a - lo, b - lo)
+        leaked = {}  # what each other microphone's leak puts on ``mic`` in the utterance
+        for n in others:
+            active = hist[n] > np.median(hist[n])
+            ratio = hist[mic][active] - hist[n][active]
+            leak_db = (np.percentile(ratio, LEAK_PERCENTILE) if active.sum() >= 50
+                       else DEFAULT_LEAK_DB)
+            leaked[n] = 10.0 ** ((hist[n][u] + leak_db) / 10.0)
+        explained = sum(leaked.values())
+        own_frames = 10.0 ** (hist[mic][u] / 10.0) > 10.0 ** (OWN_MARGIN_DB / 10.0) * explained
+        share = float(own_frames.mean())
+        owner = mic if share >= OWN_SHARE else max(leaked, key=lambda n: leaked[n].sum())
+        level = {n: float(10.0 * np.log10(np.mean(10.0 ** (hist[n][u] / 10.0))))
+                 for n in hist}
+        return Attribution(mic, owner, start, end, share, level)
 
 
-def _db(e: np.ndarray) -> float:
-    return float(10.0 * np.log10(np.mean(e) + 1e-12)) if len(e) else float("nan")
+def _db(e: np.ndarray) -> np.ndarray:
+    return 10.0 * np.log10(e + 1e-30)
 
 
 __all__ = ["Attribution", "CrossTalk", "MicLevels", "FRAME"]
