@@ -230,8 +230,10 @@ def test_a_leaked_utterance_goes_to_the_microphone_it_leaked_from():
     ct.push("a", m1)
     ct.push("b", m2)
     s1 = _spans("c1")[0]
-    s2 = next((a, b) for a, b in _spans("c2") if a > s1[1] + 0.5)  # c2 speaks after c1
-    s2 = (s2[0], min(s2[1], next(a for a, _ in _spans("c1") if a > s2[0])))
+    c1 = _spans("c1")
+    gaps = [(b0, a1) for (_, b0), (a1, _) in zip(c1[:-1], c1[1:])]  # c1 silent, c2 may talk
+    s2 = next((max(a, g0), min(b, g1)) for a, b in _spans("c2") for g0, g1 in gaps
+              if min(b, g1) - max(a, g0) > 1.0)
     a = ct.attribute("b", *s1)  # c1's utterance as heard, leaked, on b
     assert a.owner == "a" and a.crosstalk and a.share < 0.1  # hardly a frame of b's own
     assert a.level_db["a"] > a.level_db["b"] + 10
