@@ -138,12 +138,30 @@ def crosstalk_scores(scenes, listener: Listener) -> tuple[float, float, int]:
     return right / max(1, total), own / max(1, kept), total
 
 
+def load_or_build(cache: str | None, n_wearers: int, seconds: float) -> list[pr.Scene]:
+    if cache and Path(cache).is_file():
+        with np.load(cache, allow_pickle=False) as z:
+            if int(z["n_wearers"]) == n_wearers and float(z["seconds"]) == seconds:
+                return [pr.Scene(str(n), str(w), z[f"y{i}"], z[f"l{i}"])
+                        for i, (n, w) in enumerate(zip(z["names"], z["wearers"]))]
+    scenes = pr.build_scenes(vt.data_root(), pr.REPORT, n_wearers, seconds=seconds)
+    if cache:
+        arrays = {f"y{i}": s.y for i, s in enumerate(scenes)}
+        arrays.update({f"l{i}": s.labels for i, s in enumerate(scenes)})
+        np.savez(cache, names=np.array([s.name for s in scenes]),
+                 wearers=np.array([s.wearer for s in scenes]), n_wearers=n_wearers,
+                 seconds=seconds, **arrays)
+    return scenes
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 wearers, 120 s each, 2 scenes")
     ap.add_argument("--wearers", type=int, default=8)
     ap.add_argument("--skip-baselines", action="store_true", help="no webrtcvad / Silero")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--cache", metavar="NPZ", help="keep the built scenes in this file and "
+                    "reuse them when it exists (the scenes are deterministic)")
     args = ap.parse_args(argv)
     have_extras = all(importlib.util.find_spec(m) for m in ("webrtcvad", "silero_vad"))
     if not args.skip_baselines and not have_extras:
@@ -153,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     n_wearers, seconds = (3, 120.0) if args.quick else (args.wearers, 200.0)
     t0 = time.time()
-    scenes = pr.build_scenes(vt.data_root(), pr.REPORT, n_wearers, seconds=seconds)
+    scenes = load_or_build(args.cache, n_wearers, seconds)
     listener, anyone = Listener(), Listener(wearer=False)
     narrow = Listener(vad.GMMVad.default(narrow=True))
     print(f"{len(scenes)} scenes of {n_wearers} REPORT wearers "
