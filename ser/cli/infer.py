@@ -4,6 +4,9 @@ Output formats are a contract read by other tools:
 - default: a table per file and a summary line (share of high / low arousal);
 - ``--json``: one object per file per line (``error`` objects for failures);
 - ``--csv``: one row per utterance, ``file,start,end,arousal,p_high``.
+
+Exit status: 0 every file done, 2 bad input (an argument, or any file: each gets one
+line on stderr and the others are still processed), 130 interrupted.
 """
 
 from __future__ import annotations
