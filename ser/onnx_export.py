@@ -153,10 +153,8 @@ def build_graph(config: dict, arrays: dict[str, np.ndarray]):
 
 def export_onnx(model_path: str | Path, out_path: str | Path) -> Path:
     """Write the networks of the ``.npz`` at ``model_path`` as ONNX to ``out_path``."""
-    need_extra("onnx", "onnx", "ser-export --onnx")
-    import onnx
-
-    config, arrays = read_npz(model_path)
+    config, arrays = read_npz(model_path)  # a bad model is named before a missing extra
+    onnx = need_extra("onnx", "onnx", "ser-export --onnx")
     graph = build_graph(config, arrays)
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)

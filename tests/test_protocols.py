@@ -131,6 +131,7 @@ def test_answer_both_averages_the_file_members_in(tmp_path, monkeypatch):
 
 
 def test_session_inputs_keep_part_of_each_test_speakers_offset():
+    pytest.importorskip("torch", reason="ser.train needs the [train] extra")
     import numpy as np
 
     from ser import features as F
@@ -160,6 +161,7 @@ def test_session_inputs_keep_part_of_each_test_speakers_offset():
 
 
 def test_stream_functionals_reach_whole_speaker_statistics_at_the_last_utterance():
+    pytest.importorskip("sklearn", reason="fitting the anchor needs the [train] extra")
     import numpy as np
 
     from ser import anchor
