@@ -199,3 +199,34 @@ def test_a_condition_judged_at_the_start_is_read_by_the_start_happening():
                           "8.002: (pick key kitchen) [2.000]\n8.002: (wipe kitchen) [3.000]\n"
                           "11.003: (seal kitchen) [2.000]\n")
     assert not r.valid and r.kind == "mutex" and "(clean hall)" in r.failure
+
+
+def test_regrounding_from_a_surprising_state_keeps_a_disjunctive_goal():
+    from planner.search.search import regrounded
+    from planner.state import State
+
+    domain, problem = _load("adl-2")
+    task = ground(domain, problem)
+    assert task.goal.formula is not None  # (not (and (at a) (dusty)))
+    state = State.initial(task)
+    state = State(0.0, state.atoms | {("in", "k1", "a")}, state.fluents)  # k1 fell into room a
+    new = regrounded(task, state)
+    assert new is not task and ("in", "k1", "a") in new.atom_index
+    at_a, dusty = new.atom_index[("at", "a")], new.atom_index[("dusty",)]
+    goal_atoms = frozenset(new.goal.pos)
+    assert new.goal.test(goal_atoms | {at_a}, new.init_values)
+    assert not new.goal.test(goal_atoms | {at_a, dusty}, new.init_values)
+    p = plan(task, time_limit=10.0, state=state)
+    assert new.goal.test(*_end_state(new, p, state))
+
+
+def _end_state(task, p, state):
+    from planner.search.schedule import happenings_of
+    from planner.task import apply
+
+    atoms = frozenset(task.atom_index[a] for a in state.atoms)
+    values = task.init_values
+    for h in sorted(happenings_of(task, p), key=lambda h: h.time):
+        a = task.actions[h.action]
+        atoms, values = apply((a.end if h.kind == "end" else a.start).effect, atoms, values, h.duration)
+    return atoms, values

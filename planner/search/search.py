@@ -253,7 +253,7 @@ class Searcher:
                     t = max(t, tr + EPSILON)
             if node.running and t > node.running[0][0] + TOLERANCE:
                 return None
-            if t > til - (EPSILON if til_snap(task, node.til).interferes(a.start) else TOLERANCE):
+            if til < INF and t > til - (EPSILON if til_snap(task, node.til).interferes(a.start) else TOLERANCE):
                 return None  # the timed literal comes first
             values = self._advanced(node, t)
             if values is None:
@@ -503,8 +503,26 @@ def regrounded(task: Task, state: State) -> Task:
     goal = Condition(frozenset(new.atom_index[a] for a in pos),
                      frozenset(new.atom_index[task.atoms[i]] for i in task.goal.neg
                                if task.atoms[i] in new.atom_index),
-                     tuple((op, _remap(e, fmap)) for op, e in task.goal.num))
+                     tuple((op, _remap(e, fmap)) for op, e in task.goal.num),
+                     _remap_formula(task.goal.formula, task, new, fmap))
     return dataclasses.replace(new, goal=goal)
+
+
+def _remap_formula(f, old: Task, new: Task, fmap):
+    """A goal formula of ``old`` in ``new``'s numbering (an atom ``new`` lacks is never true)."""
+    if f is None:
+        return None
+    kind = f[0]
+    if kind in ("a", "na"):
+        i = new.atom_index.get(old.atoms[f[1]])
+        if i is None:
+            return ("F",) if kind == "a" else ("T",)
+        return (kind, i)
+    if kind == "n":
+        return ("n", (f[1][0], _remap(f[1][1], fmap)))
+    if kind in ("and", "or"):
+        return (kind, *(_remap_formula(x, old, new, fmap) for x in f[1:]))
+    return f
 
 
 def _remap(e, fmap):
