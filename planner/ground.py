@@ -505,10 +505,13 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
     actions: list[GroundAction] = []
     g.reachable_atoms()  # bounds the enumeration below to bindings that can ever start
     for lifted in domain.actions:
-        for b in g.bindings(lifted):
-            ga = g.ground_action(lifted, b, len(actions))
-            if ga is not None:
-                actions.append(ga)
+        try:
+            for b in g.bindings(lifted):
+                ga = g.ground_action(lifted, b, len(actions))
+                if ga is not None:
+                    actions.append(ga)
+        except GroundingError as exc:
+            raise GroundingError(f"{domain.source}:{lifted.line}: action '{lifted.name}': {exc}") from None
     goal_parts: dict = {}
     goal_ok = g.condition(problem.goal, {}, goal_parts, "start")
     goal = _cond(goal_parts.get("start", ([], [], [], [])))

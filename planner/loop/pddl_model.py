@@ -192,6 +192,8 @@ class PddlModel:
                 now = [f"{' '.join(self.task.fluents[i])} = {values[i]:.3g}"
                        for i in sorted(T.fluents_of(e, set()))]
                 return text + (f" [{', '.join(now)}]" if now else "")
+        if cond.formula is not None and not T.satisfied(cond.formula, atoms, values, duration):
+            return "a disjunctive or quantified condition (or, imply, exists, forall)"
         return "condition"
 
     def _expr(self, e, values, duration) -> str:
