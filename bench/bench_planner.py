@@ -12,7 +12,8 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
 - replanning from a mid-execution state of the paper's problem within 100 ms;
 - the modelling features beyond PDDL 2.1's core (ADL conditions and conditional
   effects, timed initial literals, at start/at end duration constraints, linear
-  continuous change: ``tests/pddl_features``): every solvable problem solved within
+  continuous change: ``tests/pddl_features``, and the generator's continuous PAD
+  variant, 3 and 4 toys, 3 children): every solvable problem solved within
   10 s with a valid plan, the unsolvable one reported unsolvable; with VAL, its
   verdicts and ours agree on each plan and on ``--feature-mutants`` mutants of it.
 
@@ -49,6 +50,7 @@ from planner.validate import validate  # noqa: E402
 SQUIRREL = REPO / "planner" / "domains" / "squirrel_emotion"
 FEATURES = REPO / "tests" / "pddl_features"
 FEATURE_UNSOLVABLE = {"tils-closed"}
+CONTINUOUS_SQUIRREL = [(3, 3, 1), (4, 3, 2), (4, 3, 3)]  # (toys, children, seed); session 220 s per toy
 PDDL_ROOT = Path(os.environ.get("SER_SHARED", REPO.parent / "shared")) / "pddl" / "ipc-2002"
 IPC_DOMAINS = ["driverlog-time-simple-automatic", "driverlog-time-automatic",
                "satellite-time-simple-automatic", "satellite-time-automatic",
@@ -312,12 +314,18 @@ def bench_features(checker: Checker, rng, n_mutants: int, limit: float = 10.0) -
     """Each feature problem planned (first plan) and cross-checked, with more mutants."""
     rows: list[Row] = []
     saved, checker.n_mutants = checker.n_mutants, n_mutants
+    tmp = tempfile.TemporaryDirectory()
+    cases = [(pp.stem, FEATURES / f"{pp.stem.split('-')[0]}-domain.pddl", pp)
+             for pp in sorted(FEATURES.glob("*-*.pddl")) if not pp.name.endswith("-domain.pddl")]
+    for toys, children, seed in CONTINUOUS_SQUIRREL:  # the generator's continuous PAD variant
+        dt, pt = gen.generate(toys, children, 1, seed=seed, continuous=True)
+        stem = Path(tmp.name) / f"cont_{toys}_{children}_{seed}"
+        dp, pp = stem.with_suffix(".d.pddl"), stem.with_suffix(".p.pddl")
+        dp.write_text(dt)
+        pp.write_text(pt)
+        cases.append((f"squirrel-continuous t{toys} c{children} s{seed}", dp, pp))
     try:
-        for pp in sorted(FEATURES.glob("*-*.pddl")):
-            if pp.name.endswith("-domain.pddl"):
-                continue
-            name = pp.stem
-            dp = FEATURES / f"{name.split('-')[0]}-domain.pddl"
+        for name, dp, pp in cases:
             domain, problem = _load(dp, pp)
             t0 = time.perf_counter()
             try:
@@ -336,6 +344,7 @@ def bench_features(checker: Checker, rng, n_mutants: int, limit: float = 10.0) -
                            f"<= {limit:g} s", ok and s <= limit, note))
     finally:
         checker.n_mutants = saved
+        tmp.cleanup()
     return rows
 
 
