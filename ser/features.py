@@ -389,7 +389,9 @@ class FeatureCache:
         self.dir = Path(cache_dir) if cache_dir is not None else default_cache_dir()
 
     def key(self, paths: list[Path], variant: str = "clean") -> str:
-        h = hashlib.sha1(f"v{VERSION}:{variant}:{N_FEATURES}".encode())
+        # the resampler is part of what made the features (libsoxr since it replaced the
+        # hand-written one: files not at 16 kHz changed slightly)
+        h = hashlib.sha1(f"v{VERSION}:{variant}:{N_FEATURES}:soxr-hq".encode())
         for p in paths:
             try:
                 st = os.stat(p)
@@ -439,7 +441,8 @@ class FeatureCache:
                 errors.append(None)
             except Exception as exc:  # noqa: BLE001 (reported per file, never silently)
                 feats.append(None)
-                errors.append(f"{p}: {exc}")
+                # an InputError names the file already; anything else gets its name here
+                errors.append(str(exc) if str(exc).startswith(str(p)) else f"{p}: {exc}")
         lengths = [0 if f is None else len(f) for f in feats]
         offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         good = [f for f in feats if f is not None]
