@@ -512,6 +512,13 @@ def ground(domain: ast.Domain, problem: ast.Problem, init_atoms=None, init_fluen
                     actions.append(ga)
         except GroundingError as exc:
             raise GroundingError(f"{domain.source}:{lifted.line}: action '{lifted.name}': {exc}") from None
+    changing = {f for a in actions for f, _ in a.rates}
+    for a in actions:
+        for _, r in a.rates:
+            if fluents_of(r, set()) & changing:
+                raise GroundingError(f"{domain.source}:{domain.action(a.name).line}: action '{a.name}': "
+                                     "a rate that reads a continuously changing fluent (non-linear "
+                                     "change) is not supported")
     goal_parts: dict = {}
     goal_ok = g.condition(problem.goal, {}, goal_parts, "start")
     goal = _cond(goal_parts.get("start", ([], [], [], [])))

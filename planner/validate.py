@@ -65,7 +65,7 @@ class Result:
     """``valid`` and ``makespan``, or the first ``failure`` in words.
 
     ``kind`` classifies the failure (``step``, ``duration``, ``condition``,
-    ``invariant``, ``mutex``, ``effect``, ``goal``) and ``time`` says when.
+    ``invariant``, ``mutex``, ``effect``, ``goal``, ``unsupported``) and ``time`` says when.
     ``values`` are the fluents at the end of a valid plan, e.g.
     ``values[("pleasure", "c1")]`` (what the plan predicts, for monitoring).
     """
@@ -648,10 +648,18 @@ def _flow(world: _World, active, state: _State, dt: float) -> _State:
     """``state`` after ``dt`` of the running actions' continuous change, each rate read
     at the start of the interval (exact for rates that only change at happenings)."""
     new = state.copy()
+    moving = {(p.effect.fluent.name, *(p.env.term(a) for a in p.effect.fluent.args))
+              for *_, rates in active for p in rates}
     for start, _end, _inv, rates in active:
         for prim in rates:
             e = prim.effect
             key = (e.fluent.name, *(prim.env.term(a) for a in e.fluent.args))
+            read: set = set()
+            world.expr_reads(e.rate, prim.env, read)
+            if read & moving:
+                raise _Invalid("unsupported", start.time, f"{start.label()}: the rate of {_fluent_text(key)} "
+                               f"reads {_fluent_text(sorted(read & moving)[0])}, which changes continuously "
+                               "then (non-linear change is not supported by this validator)")
             try:
                 rate = world.value(e.rate, prim.env, state)
                 if key not in state.values:
@@ -808,6 +816,9 @@ def main(argv: list[str] | None = None) -> int:
         extra = "" if result.metric is None else f" metric {result.metric:.6g}"
         print(f"valid makespan {_t(result.makespan)}{extra}")
         return EXIT_VALID
+    if result.kind == "unsupported":  # no verdict: the plan uses what this validator cannot judge
+        print(f"pddl-validate: {args.plan}: {result.failure}", file=sys.stderr)
+        return EXIT_INPUT
     print(f"invalid: {result.failure}")
     return EXIT_INVALID
 

@@ -230,3 +230,16 @@ def _end_state(task, p, state):
         a = task.actions[h.action]
         atoms, values = apply((a.end if h.kind == "end" else a.start).effect, atoms, values, h.duration)
     return atoms, values
+
+
+def test_non_linear_continuous_change_is_refused_not_approximated():
+    from planner.ground import GroundingError
+
+    text = (FEATURES / "continuous-domain.pddl").read_text().replace(
+        "(increase (battery) (* (charge-rate) #t))", "(increase (battery) (* (battery) #t))")
+    domain = parse_domain(text, "c.pddl")
+    problem = parse_problem((FEATURES / "continuous-1.pddl").read_text(), "p.pddl", domain)
+    with pytest.raises(GroundingError, match="non-linear"):
+        ground(domain, problem)
+    r = validate(domain, problem, "0.000: (charge base) [2.000]\n")
+    assert not r.valid and r.kind == "unsupported" and "(battery)" in r.failure
