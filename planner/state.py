@@ -63,7 +63,10 @@ class State:
         return _named(task, max(self.time, running.end), atoms, values, rest, self)
 
     def advance(self, task: Task, time: float) -> State:
-        """Let time pass to ``time``, finishing every running action that ends by then."""
+        """Let time pass to ``time``, finishing every running action that ends by then.
+
+        Discrete effects only: timed initial literals and continuous change are not
+        simulated here (the loop's ``PddlModel`` applies both)."""
         state = self
         while True:
             due = sorted((r for r in state.running if r.end <= time + 1e-9), key=lambda r: r.end)
