@@ -139,35 +139,21 @@ def _anchor(config: dict, weights: dict, dim: int) -> tuple[LinearAnchor | None,
                         float(spec.get("scale", 2.0))), weight
 
 
-class ArousalModel:
-    """The exported model: ``predict(features_list)`` gives P(low), P(high) per utterance."""
+class Networks:
+    """The K networks' forward, side by side: prepared inputs in, head outputs out.
 
-    def __init__(self, config: dict, weights: dict[str, np.ndarray], source: str = "<memory>"):
+    ``weights`` are the network arrays of the model file (leading member axis).
+    Knows nothing of statistics, members' kinds or the anchor."""
+
+    def __init__(self, config: dict, weights: dict[str, np.ndarray]):
         self.config = config
-        self.source = source
-        trained_on = config.get("feature_version")
-        if trained_on is not None and int(trained_on) != features.VERSION:
-            # the same number of inputs would not fail later: it would mean other descriptors
-            raise ValueError(f"trained on feature version {trained_on}, this ser extracts "
-                             f"version {features.VERSION}: retrain it, or use the ser it came from")
-        self.members = int(config.get("members", 0))
-        stacked = self.members > 0  # format /2; /1 holds one network without the member axis
-        self.members = max(self.members, 1)
-        self.w = {k: np.ascontiguousarray(v if stacked else v[None], dtype=np.float32)
-                  for k, v in weights.items() if not k.startswith(("norm.", "anchor."))}
-        for k, v in self.w.items():
-            if v.shape[0] != self.members:
-                raise ValueError(f"{k} holds {v.shape[0]} members, config says {self.members}")
-        self.stats = Stats(np.asarray(weights["norm.mean"], np.float64),
-                           np.asarray(weights["norm.std"], np.float64),
-                           float(config.get("norm_count", 0.0)))
+        self.w = weights
+        self.members = next(iter(weights.values())).shape[0]
         self.hidden = int(config["hidden"])
         self.layers = int(config["layers"])
         self.pooling = config["pooling"]
-        self.decimate = int(config["decimate"])
-        self.clip = float(config["clip"])
-        margin = config.get("trim_margin")
-        self.trim_margin = None if margin is None else int(margin)
+        self.batch = int(config.get("batch", 64))
+        self.input_stats = bool(config.get("input_stats"))
         t = np.asarray(config.get("temperature", 1.0), np.float32).reshape(-1)
         if t.size == 1:
             t = np.repeat(t, self.members)
@@ -175,116 +161,15 @@ class ArousalModel:
             raise ValueError(f"{t.size} temperatures for {self.members} members")
         self.temperatures = t
         self.heads = dict(config["heads"])
-        self.classes = tuple(self.heads["arousal"])
         # weights laid out once for the batched products of forward(): (K, in, out)
         self._t = {k: np.ascontiguousarray(np.swapaxes(v, 1, 2))
-                   for k, v in self.w.items() if v.ndim == 3 and not k.startswith("lstm.")}
+                   for k, v in weights.items() if v.ndim == 3 and not k.startswith("lstm.")}
         self._gates = [self._gate_layout(layer) for layer in range(self.layers)]
-        norm = config.get("normalization", {})
-        self.prior_frames = float(norm.get("prior_frames", 3000.0))
-        self.mean_weight = float(norm.get("mean_weight", 1.0))
-        self.keep_offset = float(norm.get("keep_offset", 0.0))
-        if not 0.0 <= self.keep_offset < 1.0:  # load() names the file
-            raise ValueError("normalization.keep_offset must be in [0, 1)")
-        self.adapt_default = norm.get("adapt", "speaker")
-        self.file_switch_frames = float(norm.get("file_switch_frames", 0.0))
-        self.speaker_answer = norm.get("speaker_answer", "speaker")
-        if self.speaker_answer not in ("speaker", "both"):
-            raise ValueError("normalization.speaker_answer must be speaker or both")
-        contexts = config.get("member_context") or ["speaker"] * self.members
-        if len(contexts) != self.members or not set(contexts) <= set(MEMBER_CONTEXTS):
-            raise ValueError(f"member_context must give speaker or file for each of the "
-                             f"{self.members} members")
-        self.member_context = tuple(contexts)
-        self.anchor, self.anchor_weight = _anchor(config, weights, len(self.stats.mean))
-        self._kinds: dict[str, ArousalModel] = {}
-        if len(set(contexts)) > 1:  # one sub-model per kind, sharing the input pipeline
-            for kind in MEMBER_CONTEXTS:
-                keep = [k for k, c in enumerate(contexts) if c == kind]
-                sub = dict(config, members=len(keep), member_context=[kind] * len(keep),
-                           temperature=[float(self.temperatures[k]) for k in keep], anchor=None)
-                arrays = {k: v[keep] for k, v in self.w.items()}
-                arrays["norm.mean"], arrays["norm.std"] = self.stats.mean, self.stats.std
-                self._kinds[kind] = ArousalModel(sub, arrays, source)
 
-    @classmethod
-    def load(cls, path: str | Path | None = None) -> ArousalModel:
-        """Read an exported ``.npz``; the default is the shipped model."""
-        path = Path(path) if path is not None else DEFAULT_MODEL
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except FileNotFoundError:
-            raise InputError(path, "model file not found") from None
-        except (ValueError, OSError, zipfile.BadZipFile) as exc:
-            raise InputError(path, f"not a readable .npz model ({exc})") from None
-        if "format" not in arrays or str(arrays["format"]) not in FORMATS:
-            raise InputError(path, f"not a {FORMAT} model")
-        try:
-            config = json.loads(str(arrays.pop("config")))
-            arrays.pop("format")
-            return cls(config, arrays, str(path))
-        except (KeyError, ValueError, TypeError) as exc:
-            raise InputError(path, f"model file is incomplete or inconsistent ({exc})") from None
-
-    @property
-    def temperature(self) -> float:
-        """The calibration temperature (of the first member, for an ensemble)."""
-        return float(self.temperatures[0])
-
-    @property
-    def feature_names(self) -> list[str]:
-        return list(self.config["feature_names"])
-
-    def set_keep_offset(self, value: float, where: str = "keep_offset") -> None:
-        """Override ``normalization.keep_offset`` (a command's option); a value outside
-        [0, 1) is an InputError naming ``where``."""
-        if not 0.0 <= value < 1.0:
-            raise InputError(where, f"must be at least 0 and below 1, not {value:g}")
-        self.keep_offset = float(value)
-
-    def session(self) -> Session | None:
-        """Pooled statistics for the streams recorded together (the children of one
-        game), or None where the model keeps no offset from its peers (``keep_offset`` 0)."""
-        return Session(self.stats, self.prior_frames) if self.keep_offset > 0 else None
-
-    def normalizer(self, session: Session | None = None) -> StreamNormalizer:
-        """Fresh per-stream statistics (one per microphone), primed with the global ones;
-        with a ``session`` (:meth:`session`), primed with the session's and keeping
-        ``keep_offset`` of the stream's mean offset from them."""
-        return self.stream_normalizer(self.prior_frames, session)
-
-    def stream_normalizer(self, prior_frames: float,
-                          session: Session | None = None) -> StreamNormalizer:
-        """:meth:`normalizer` with another per-stream prior (the stream protocol's)."""
-        fun = {} if self.anchor is None else {
-            "functional_prior": self.anchor.prior,
-            "functional_prior_count": self.anchor.prior_utterances}
-        if session is None:
-            return StreamNormalizer(self.stats, prior_frames, self.mean_weight, **fun)
-        return StreamNormalizer(self.stats, prior_frames, 1.0 - self.keep_offset, session, **fun)
-
-    def group_stats(self, features_list: Sequence[np.ndarray], groups: Sequence,
-                    sessions: Sequence | None = None) -> list[Stats]:
-        """Statistics per utterance from its group's (speaker's) utterances, unsupervised;
-        with ``keep_offset`` and ``sessions`` (one per utterance, e.g. its corpus), each
-        group keeps that share of its mean offset from its session's pooled statistics."""
-        if self.keep_offset > 0 and sessions is not None:
-            table = fit_session_groups(features_list, groups, sessions, self.stats,
-                                       self.prior_frames, 1.0 - self.keep_offset)
-        else:
-            table = fit_groups(features_list, groups, prior=self.stats,
-                               prior_frames=self.prior_frames, mean_weight=self.mean_weight)
-        if self.anchor is not None:  # the speaker's own functionals, whatever the session
-            fun = fit_functional_groups(features_list, groups, self.anchor.prior,
-                                        self.anchor.prior_utterances)
-            table = {g: replace(s, functionals=fun[g]) for g, s in table.items()}
-        return [table[g] for g in groups]
-
-    def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
-        return prepare(features, stats or self.stats, self.decimate, self.clip, self.trim_margin)
-
-    # -- forward -----------------------------------------------------------
+    def select(self, keep: Sequence[int]) -> Networks:
+        """The networks of members ``keep`` alone (their own temperatures)."""
+        config = dict(self.config, temperature=[float(self.temperatures[k]) for k in keep])
+        return Networks(config, {k: v[keep] for k, v in self.w.items()})
 
     def _gate_layout(self, layer: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One layer's (w_ih, w_hh, b), gates reordered from torch's i, f, g, o to
@@ -336,27 +221,27 @@ class ArousalModel:
 
     def forward(self, inputs: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
         """Head outputs for prepared inputs, in input order: arousal probabilities
-        (temperature-scaled), other classifier heads' probabilities, naturalness score."""
+        (temperature-scaled), other classifier heads' probabilities, naturalness score;
+        each the members' average."""
         n = len(inputs)
         out = {name: np.zeros((n, k if isinstance(k, int) else len(k)), np.float32)
                for name, k in self.heads.items()}
         if n == 0:
             return out
         order = np.argsort([len(x) for x in inputs], kind="stable")
-        batch = int(self.config.get("batch", 64))
-        for start in range(0, n, batch):
-            idx = order[start : start + batch]
+        for start in range(0, n, self.batch):
+            idx = order[start : start + self.batch]
             lengths = np.array([len(inputs[i]) for i in idx])
             x = np.zeros((len(idx), lengths.max(), inputs[idx[0]].shape[1]), np.float32)
             for row, i in enumerate(idx):
                 x[row, : lengths[row]] = inputs[i]
             mask = np.arange(lengths.max())[None, :] < lengths[:, None]
             pooled = self._pool(self._lstm(x), mask)  # (K, B, H)
-            if self.config.get("input_stats"):
+            if self.input_stats:
                 m = mask[..., None].astype(np.float32)
-                n = np.maximum(m.sum(axis=1), 1.0)
-                mean = (x * m).sum(axis=1) / n
-                var = (((x - mean[:, None]) * m) ** 2).sum(axis=1) / n
+                steps = np.maximum(m.sum(axis=1), 1.0)
+                mean = (x * m).sum(axis=1) / steps
+                var = (((x - mean[:, None]) * m) ** 2).sum(axis=1) / steps
                 moments = np.concatenate([mean, np.sqrt(var + 1e-6)], axis=1)
                 pooled = np.concatenate(
                     [pooled, np.broadcast_to(moments, (self.members, *moments.shape))], axis=2)
@@ -371,6 +256,123 @@ class ArousalModel:
                 out[name][idx] = probs.mean(axis=0)  # the ensemble's average
         return out
 
+
+class MemberSwitch:
+    """Which members answer an utterance, from what its statistics know of its speaker,
+    and their arousal probabilities: the file members under ``file_switch_frames``
+    frames heard besides the utterance, else the speaker members (or all: ``both``)."""
+
+    def __init__(self, networks: Networks, contexts: Sequence[str], file_switch_frames: float,
+                 speaker_answer: str):
+        if len(contexts) != networks.members or not set(contexts) <= set(MEMBER_CONTEXTS):
+            raise ValueError(f"member_context must give speaker or file for each of the "
+                             f"{networks.members} members")
+        if speaker_answer not in ("speaker", "both"):
+            raise ValueError("normalization.speaker_answer must be speaker or both")
+        self.networks = networks
+        self.contexts = tuple(contexts)
+        self.file_switch_frames = float(file_switch_frames)
+        self.speaker_answer = speaker_answer
+        self.kinds: dict[str, Networks] = {}
+        if len(set(contexts)) > 1:  # one set of networks per kind, and "both": all of them
+            for kind in MEMBER_CONTEXTS:
+                self.kinds[kind] = networks.select([k for k, c in enumerate(contexts) if c == kind])
+            self.kinds["both"] = networks
+
+    def answering(self, heard: Sequence[float]) -> list[str]:
+        """``file``, ``speaker`` or ``both`` for each utterance, from the frames heard of
+        its speaker besides it."""
+        if not self.kinds:
+            return [self.contexts[0]] * len(heard)
+        known = self.speaker_answer
+        return ["file" if h < self.file_switch_frames else known for h in heard]
+
+    def p_class(self, inputs: Sequence[np.ndarray], kinds: Sequence[str]) -> np.ndarray:
+        """Arousal probabilities (n, 2) of prepared inputs, each from the members its
+        kind names (a model of one kind: all members, whatever the kind)."""
+        if not self.kinds:
+            return self.networks.forward(inputs)["arousal"]
+        out = np.zeros((len(inputs), len(self.networks.heads["arousal"])), np.float32)
+        for kind, part in self.kinds.items():
+            idx = [n for n, k in enumerate(kinds) if k == kind]
+            if idx:
+                out[idx] = part.forward([inputs[n] for n in idx])["arousal"]
+        return out
+
+
+class AnchorFusion:
+    """Late fusion with the linear anchor: its P(high) averaged in by ``weight`` where
+    the speaker members answer and the speaker's functional statistics are known."""
+
+    def __init__(self, anchor: LinearAnchor | None, weight: float, classes: Sequence[str]):
+        self.anchor = anchor
+        self.weight = weight
+        self.high = list(classes).index("high")
+
+    def fuse(self, out: np.ndarray, features_list, per, kinds) -> np.ndarray:
+        if self.anchor is None or self.weight <= 0:
+            return out
+        idx = [n for n, (s, k) in enumerate(zip(per, kinds, strict=True))
+               if k != "file" and s is not None and s.functionals is not None]
+        if not idx:
+            return out
+        p = self.anchor.p_high([features_list[n] for n in idx], [per[n].functionals for n in idx])
+        hi = self.high
+        fused = (1.0 - self.weight) * out[idx, hi] + self.weight * p
+        out = out.copy()
+        out[idx, hi] = fused
+        out[idx, 1 - hi] = 1.0 - fused
+        return out
+
+
+class Normalisation:
+    """The networks' input and the statistics behind it: the global (training) ones,
+    per-stream and per-speaker statistics shrunk towards them, the session option."""
+
+    def __init__(self, config: dict, stats: Stats, anchor: LinearAnchor | None = None):
+        self.stats = stats
+        self.anchor = anchor  # its functional statistics travel with the frame statistics
+        self.decimate = int(config["decimate"])
+        self.clip = float(config["clip"])
+        margin = config.get("trim_margin")
+        self.trim_margin = None if margin is None else int(margin)
+        norm = config.get("normalization", {})
+        self.prior_frames = float(norm.get("prior_frames", 3000.0))
+        self.mean_weight = float(norm.get("mean_weight", 1.0))
+        self.keep_offset = float(norm.get("keep_offset", 0.0))
+        if not 0.0 <= self.keep_offset < 1.0:  # load() names the file
+            raise ValueError("normalization.keep_offset must be in [0, 1)")
+        self.adapt_default = norm.get("adapt", "speaker")
+
+    def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
+        return prepare(features, stats or self.stats, self.decimate, self.clip, self.trim_margin)
+
+    def session(self) -> Session | None:
+        return Session(self.stats, self.prior_frames) if self.keep_offset > 0 else None
+
+    def stream_normalizer(self, prior_frames: float,
+                          session: Session | None = None) -> StreamNormalizer:
+        fun = {} if self.anchor is None else {
+            "functional_prior": self.anchor.prior,
+            "functional_prior_count": self.anchor.prior_utterances}
+        if session is None:
+            return StreamNormalizer(self.stats, prior_frames, self.mean_weight, **fun)
+        return StreamNormalizer(self.stats, prior_frames, 1.0 - self.keep_offset, session, **fun)
+
+    def group_stats(self, features_list: Sequence[np.ndarray], groups: Sequence,
+                    sessions: Sequence | None = None) -> list[Stats]:
+        if self.keep_offset > 0 and sessions is not None:
+            table = fit_session_groups(features_list, groups, sessions, self.stats,
+                                       self.prior_frames, 1.0 - self.keep_offset)
+        else:
+            table = fit_groups(features_list, groups, prior=self.stats,
+                               prior_frames=self.prior_frames, mean_weight=self.mean_weight)
+        if self.anchor is not None:  # the speaker's own functionals, whatever the session
+            fun = fit_functional_groups(features_list, groups, self.anchor.prior,
+                                        self.anchor.prior_utterances)
+            table = {g: replace(s, functionals=fun[g]) for g, s in table.items()}
+        return [table[g] for g in groups]
+
     def heard_frames(self, features_list: Sequence[np.ndarray],
                      stats: Sequence[Stats | None]) -> np.ndarray:
         """Active frames of each utterance's speaker behind its statistics, besides the
@@ -381,13 +383,151 @@ class ArousalModel:
                 out[n] = max(s.count - float(active_mask(x).sum()), 0.0)
         return out
 
+
+def _delegate(part: str, name: str) -> property:
+    """A setting of one of the model's parts, read and set as the model's own."""
+    return property(lambda self: getattr(getattr(self, part), name),
+                    lambda self, value: setattr(getattr(self, part), name, value))
+
+
+class ArousalModel:
+    """The exported model: ``predict(features_list)`` gives P(low), P(high) per utterance.
+
+    It joins four parts, each with one job: :class:`Normalisation` (the input and
+    its statistics), :class:`MemberSwitch` (which members answer), :class:`Networks`
+    (their forward) and :class:`AnchorFusion` (the anchor's share)."""
+
+    def __init__(self, config: dict, weights: dict[str, np.ndarray], source: str = "<memory>"):
+        self.config = config
+        self.source = source
+        trained_on = config.get("feature_version")
+        if trained_on is not None and int(trained_on) != features.VERSION:
+            # the same number of inputs would not fail later: it would mean other descriptors
+            raise ValueError(f"trained on feature version {trained_on}, this ser extracts "
+                             f"version {features.VERSION}: retrain it, or use the ser it came from")
+        members = int(config.get("members", 0))
+        stacked = members > 0  # format /2; /1 holds one network without the member axis
+        self.members = max(members, 1)
+        self.w = {k: np.ascontiguousarray(v if stacked else v[None], dtype=np.float32)
+                  for k, v in weights.items() if not k.startswith(("norm.", "anchor."))}
+        for k, v in self.w.items():
+            if v.shape[0] != self.members:
+                raise ValueError(f"{k} holds {v.shape[0]} members, config says {self.members}")
+        stats = Stats(np.asarray(weights["norm.mean"], np.float64),
+                      np.asarray(weights["norm.std"], np.float64),
+                      float(config.get("norm_count", 0.0)))
+        self.networks = Networks(config, self.w)
+        self.classes = tuple(self.networks.heads["arousal"])
+        self.normalisation = Normalisation(config, stats)
+        norm = config.get("normalization", {})
+        self.switch = MemberSwitch(self.networks,
+                                   config.get("member_context") or ["speaker"] * self.members,
+                                   norm.get("file_switch_frames", 0.0),
+                                   norm.get("speaker_answer", "speaker"))
+        anchor, weight = _anchor(config, weights, len(stats.mean))
+        self.fusion = AnchorFusion(anchor, weight, self.classes)
+        self.normalisation.anchor = anchor
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> ArousalModel:
+        """Read an exported ``.npz``; the default is the shipped model."""
+        path = Path(path) if path is not None else DEFAULT_MODEL
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise InputError(path, "model file not found") from None
+        except (ValueError, OSError, zipfile.BadZipFile) as exc:
+            raise InputError(path, f"not a readable .npz model ({exc})") from None
+        if "format" not in arrays or str(arrays["format"]) not in FORMATS:
+            raise InputError(path, f"not a {FORMAT} model")
+        try:
+            config = json.loads(str(arrays.pop("config")))
+            arrays.pop("format")
+            return cls(config, arrays, str(path))
+        except (KeyError, ValueError, TypeError) as exc:
+            raise InputError(path, f"model file is incomplete or inconsistent ({exc})") from None
+
+    # -- the parts' settings, as the model's (commands and tests read them) --
+
+    stats = _delegate("normalisation", "stats")
+    prior_frames = _delegate("normalisation", "prior_frames")
+    mean_weight = _delegate("normalisation", "mean_weight")
+    keep_offset = _delegate("normalisation", "keep_offset")
+    adapt_default = _delegate("normalisation", "adapt_default")
+    decimate = _delegate("normalisation", "decimate")
+    clip = _delegate("normalisation", "clip")
+    trim_margin = _delegate("normalisation", "trim_margin")
+    hidden = _delegate("networks", "hidden")
+    layers = _delegate("networks", "layers")
+    pooling = _delegate("networks", "pooling")
+    heads = _delegate("networks", "heads")
+    temperatures = _delegate("networks", "temperatures")
+    member_context = _delegate("switch", "contexts")
+    file_switch_frames = _delegate("switch", "file_switch_frames")
+    speaker_answer = _delegate("switch", "speaker_answer")
+    anchor = _delegate("fusion", "anchor")
+    anchor_weight = _delegate("fusion", "weight")
+
+    @property
+    def temperature(self) -> float:
+        """The calibration temperature (of the first member, for an ensemble)."""
+        return float(self.temperatures[0])
+
+    @property
+    def feature_names(self) -> list[str]:
+        return list(self.config["feature_names"])
+
+    def set_keep_offset(self, value: float, where: str = "keep_offset") -> None:
+        """Override ``normalization.keep_offset`` (a command's option); a value outside
+        [0, 1) is an InputError naming ``where``."""
+        if not 0.0 <= value < 1.0:
+            raise InputError(where, f"must be at least 0 and below 1, not {value:g}")
+        self.normalisation.keep_offset = float(value)
+
+    # -- statistics ----------------------------------------------------------
+
+    def session(self) -> Session | None:
+        """Pooled statistics for the streams recorded together (the children of one
+        game), or None where the model keeps no offset from its peers (``keep_offset`` 0)."""
+        return self.normalisation.session()
+
+    def normalizer(self, session: Session | None = None) -> StreamNormalizer:
+        """Fresh per-stream statistics (one per microphone), primed with the global ones;
+        with a ``session`` (:meth:`session`), primed with the session's and keeping
+        ``keep_offset`` of the stream's mean offset from them."""
+        return self.normalisation.stream_normalizer(self.prior_frames, session)
+
+    def stream_normalizer(self, prior_frames: float,
+                          session: Session | None = None) -> StreamNormalizer:
+        """:meth:`normalizer` with another per-stream prior (the stream protocol's)."""
+        return self.normalisation.stream_normalizer(prior_frames, session)
+
+    def group_stats(self, features_list: Sequence[np.ndarray], groups: Sequence,
+                    sessions: Sequence | None = None) -> list[Stats]:
+        """Statistics per utterance from its group's (speaker's) utterances, unsupervised;
+        with ``keep_offset`` and ``sessions`` (one per utterance, e.g. its corpus), each
+        group keeps that share of its mean offset from its session's pooled statistics."""
+        return self.normalisation.group_stats(features_list, groups, sessions)
+
+    def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:
+        return self.normalisation.prepare(features, stats)
+
+    def heard_frames(self, features_list: Sequence[np.ndarray],
+                     stats: Sequence[Stats | None]) -> np.ndarray:
+        """Active frames of each utterance's speaker behind its statistics, besides the
+        utterance's own (0 for the global statistics: they know nothing of the speaker)."""
+        return self.normalisation.heard_frames(features_list, stats)
+
+    # -- prediction ----------------------------------------------------------
+
+    def forward(self, inputs: Sequence[np.ndarray]) -> dict[str, np.ndarray]:
+        """Every member's head outputs for prepared inputs, averaged (:meth:`Networks.forward`)."""
+        return self.networks.forward(inputs)
+
     def answering(self, heard: Sequence[float]) -> list[str]:
-        """The members that answer each utterance, from the frames heard of its speaker:
-        ``file``, ``speaker``, or ``both`` (all members averaged)."""
-        if not self._kinds:
-            return [self.member_context[0]] * len(heard)
-        known = self.speaker_answer
-        return ["file" if h < self.file_switch_frames else known for h in heard]
+        """The members that answer each utterance (:meth:`MemberSwitch.answering`)."""
+        return self.switch.answering(heard)
 
     def predict(self, features_list: Sequence[np.ndarray],
                 stats: Stats | Sequence[Stats] | None = None,
@@ -405,39 +545,15 @@ class ArousalModel:
         inputs = [self.prepare(f, s) for f, s in zip(features_list, per, strict=True)]
         if answer is not None and answer not in ("speaker", "file", "both"):
             raise ValueError(f"answer must be speaker, file or both, not {answer!r}")
-        if not self._kinds:
-            out = self.forward(inputs)["arousal"]
-            kinds = [answer or self.member_context[0]] * len(inputs)
+        if answer is not None:
+            kinds = [answer] * len(inputs)
+        elif not self.switch.kinds:
+            kinds = self.answering([0.0] * len(inputs))
         else:
-            if answer is not None:
-                kinds = [answer] * len(inputs)
-            else:
-                if heard is None:
-                    heard = self.heard_frames(features_list, per)
-                kinds = self.answering(heard)
-            out = np.zeros((len(inputs), len(self.classes)), np.float32)
-            for kind, part in {**self._kinds, "both": self}.items():
-                idx = [n for n, k in enumerate(kinds) if k == kind]
-                if idx:
-                    out[idx] = part.forward([inputs[n] for n in idx])["arousal"]
-        return self._fuse(out, features_list, per, kinds)
-
-    def _fuse(self, out: np.ndarray, features_list, per, kinds) -> np.ndarray:
-        """Late fusion with the anchor where the speaker members answer and the
-        speaker's functional statistics are known."""
-        if self.anchor is None or self.anchor_weight <= 0:
-            return out
-        idx = [n for n, (s, k) in enumerate(zip(per, kinds, strict=True))
-               if k != "file" and s is not None and s.functionals is not None]
-        if not idx:
-            return out
-        p = self.anchor.p_high([features_list[n] for n in idx], [per[n].functionals for n in idx])
-        hi = self.classes.index("high")
-        fused = (1.0 - self.anchor_weight) * out[idx, hi] + self.anchor_weight * p
-        out = out.copy()
-        out[idx, hi] = fused
-        out[idx, 1 - hi] = 1.0 - fused
-        return out
+            kinds = self.answering(self.heard_frames(features_list, per) if heard is None
+                                   else heard)
+        out = self.switch.p_class(inputs, kinds)
+        return self.fusion.fuse(out, features_list, per, kinds)
 
     def p_high(self, features_list: Sequence[np.ndarray], stats=None,
                heard: Sequence[float] | None = None, answer: str | None = None) -> np.ndarray:
