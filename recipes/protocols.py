@@ -83,7 +83,7 @@ sys.path.insert(0, str(REPO))
 from ser import evaluate as ev  # noqa: E402
 from ser.heap import retain_freed_memory  # noqa: E402
 
-CORPORA = ("ravdess", "emodb", "emovo")
+CORPORA = ("ravdess", "emodb", "emovo", "ased", "emotiontts")  # every corpus with a manifest here
 DEFAULT_CONFIG = REPO / "recipes" / "aggregate" / "train.yaml"
 
 
@@ -319,9 +319,10 @@ def loso(items, corpus, model_name, cfg, k, with_others: bool = False, answer="s
     return _run_folds(items, folds, model_name, cfg, f"loso {corpus}", answer=answer)
 
 
-def loco(items, model_name, cfg, stream_priors=(), answer="speaker"):
+def loco(items, model_name, cfg, stream_priors=(), answer="speaker", held_out=()):
+    """One fold per corpus (train on the others, test it); ``held_out`` runs only those folds."""
     out = {}
-    corpora = sorted({it.corpus for it in items})
+    corpora = sorted({it.corpus for it in items} & set(held_out or CORPORA))
     for corpus in corpora:
         tr = [i for i, it in enumerate(items) if it.corpus != corpus]
         te = [i for i, it in enumerate(items) if it.corpus == corpus and "#aug" not in it.group]
@@ -400,11 +401,11 @@ def table(out_dir: Path) -> str:
             f1 = np.mean([res[c]["f1"] for c in corpora])
             model = r["model"] + (f" {r['tag']}" if r.get("tag") else "")
             lines.append(f"| LOCO (mean) | {model} | {100 * res['mean_ua']:.1f} | {100 * wa:.1f} | "
-                         f"{100 * f1:.1f} | {per} | 3 | {r['epochs']} | {r['copies']} |")
+                         f"{100 * f1:.1f} | {per} | {len(corpora)} | {r['epochs']} | {r['copies']} |")
             for pf, ua in res.get("stream_mean_ua", {}).items():
                 per = ", ".join(f"{c} {100 * res[c]['stream'][pf]['ua']:.1f}" for c in corpora)
                 lines.append(f"| stream prior {pf} | {model} | {100 * ua:.1f} | | | {per} "
-                             f"| 3 | {r['epochs']} | {r['copies']} |")
+                             f"| {len(corpora)} | {r['epochs']} | {r['copies']} |")
         else:
             per = ", ".join(f"{c} {100 * v['ua']:.1f}" for c, v in res.get("per_corpus", {}).items())
             r["model"] += f" {r['tag']}" if r.get("tag") else ""
@@ -570,6 +571,10 @@ def main(argv=None) -> int:
     p.add_argument("protocol", choices=("loso", "loco", "stream", "aggregate", "all", "table",
                                           "ensemble", "errors"))
     p.add_argument("--corpus", choices=CORPORA, help="for loso (default: each)")
+    p.add_argument("--corpora", default=",".join(CORPORA),
+                   help="comma-separated corpora to load (default: all five)")
+    p.add_argument("--held-out", default="", metavar="CORPUS[,CORPUS]",
+                   help="loco / stream: run only these corpora's folds (default: every one)")
     p.add_argument("--model", choices=("lstm", "svm"), default="lstm")
     p.add_argument("--single-task", action="store_true", help="arousal head only")
     p.add_argument("--config", default=str(DEFAULT_CONFIG))
@@ -599,6 +604,11 @@ def main(argv=None) -> int:
     p.add_argument("--by", default="emotion", metavar="COLUMN",
                    help="for errors: the manifest column that groups the files (default emotion)")
     args = p.parse_args(argv)
+    corpora = tuple(c for c in args.corpora.split(",") if c)
+    held_out = tuple(c for c in args.held_out.split(",") if c)
+    for c in corpora + held_out:
+        if c not in CORPORA:
+            raise SystemExit(f"protocols: unknown corpus {c!r} (known: {', '.join(CORPORA)})")
     retain_freed_memory()
     if args.protocol == "ensemble":
         if not args.inputs:
@@ -618,11 +628,11 @@ def main(argv=None) -> int:
     jobs = []
     if args.protocol == "all":
         for model_name, single in (("svm", False), ("lstm", False), ("lstm", True)):
-            for c in CORPORA:
+            for c in corpora:
                 jobs.append(("loso", c, model_name, single))
             jobs.append(("loco", None, model_name, single))
     elif args.protocol == "loso":
-        for c in [args.corpus] if args.corpus else CORPORA:
+        for c in [args.corpus] if args.corpus else corpora:
             jobs.append(("loso", c, args.model, args.single_task))
     else:
         jobs.append((args.protocol, None, args.model, args.single_task))
@@ -634,7 +644,7 @@ def main(argv=None) -> int:
             cfg["train"]["file_ensemble"] = 0  # whole-speaker statistics: they never answer
         copies = 0 if model_name == "svm" else cfg["augment"]["copies"]
         if copies not in loaded:
-            loaded[copies] = load(cfg, copies=copies)
+            loaded[copies] = load(cfg, corpora, copies=copies)
         items = loaded[copies]
         arousal_only = [k for k, v in cfg["tasks"].items() if float(v) > 0] == ["arousal"]
         variant = "svm" if model_name == "svm" else ("lstm-single" if arousal_only else "lstm-multi")
@@ -642,13 +652,14 @@ def main(argv=None) -> int:
         name += "-with-others" if proto == "loso" and args.with_others else ""
         name += f"-{args.tag}" if args.tag else ""
         if proto == "loso":
-            k = args.folds if args.folds is not None else (6 if corpus == "ravdess" else 0)
+            k = args.folds if args.folds is not None else (6 if corpus in ("ravdess", "ased") else 0)
             rep = loso(items, corpus, model_name, cfg, k, args.with_others, args.answer)
         elif proto == "loco":
-            rep = loco(items, model_name, cfg, answer=args.answer)
+            rep = loco(items, model_name, cfg, answer=args.answer, held_out=held_out)
         elif proto == "stream":
             priors = [float(v) for v in args.stream_priors.split(",") if v.strip()]
-            rep = loco(items, model_name, cfg, priors if model_name == "lstm" else (), args.answer)
+            rep = loco(items, model_name, cfg, priors if model_name == "lstm" else (), args.answer,
+                       held_out)
         else:
             rep = aggregate(items, model_name, cfg, args.folds or 5, args.answer)
         record = {"protocol": proto, "corpus": corpus, "model": variant, "config": args.config,

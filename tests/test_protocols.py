@@ -260,3 +260,30 @@ def test_folds_side_by_side_equal_folds_in_turn(tmp_path, monkeypatch, capsys):
     printed = capsys.readouterr().err
     for n in range(1, 5):  # every fold is reported as it ends, in either form
         assert printed.count(f"loso toy fold {n}/4:") == 2
+
+
+def test_loco_runs_every_corpus_or_the_held_out_ones(monkeypatch):
+    from types import SimpleNamespace
+
+    items = [SimpleNamespace(corpus=c, group=g, labels={"arousal": 1})
+             for c in ("ravdess", "ased", "emotiontts") for g in ("x", "x#aug1")]
+    seen = []
+
+    def fake_folds(items_, folds, model_name, cfg, label, *rest):
+        (tr, te), = folds
+        seen.append((label, sorted({items_[i].corpus for i in tr}), [items_[i].group for i in te]))
+        return {"ua": 0.5}
+
+    monkeypatch.setattr(protocols, "_run_folds", fake_folds)
+    out = protocols.loco(items, "svm", {})
+    assert [s[0] for s in seen] == ["loco ased", "loco emotiontts", "loco ravdess"]
+    assert seen[0][1] == ["emotiontts", "ravdess"] and seen[0][2] == ["x"]  # no augmented test copy
+    assert out["mean_ua"] == 0.5
+    seen.clear()
+    protocols.loco(items, "svm", {}, held_out=("ased",))
+    assert [s[0] for s in seen] == ["loco ased"]
+
+
+def test_unknown_corpus_is_refused():
+    with pytest.raises(SystemExit, match="unknown corpus 'crema'"):
+        protocols.main(["loco", "--corpora", "ravdess,crema"])
