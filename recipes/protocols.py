@@ -19,7 +19,9 @@ Protocols:
   never heard them), used where one LSTM per speaker costs too much CPU.
   ``--with-others`` trains each fold on the other corpora as well (the paper's
   aggregated training; the held-out speakers stay unheard).
-- ``loco``: leave one corpus out: train on the other two, test on it.
+- ``loco``: leave one corpus out: train on the others, test on it (``--corpora``
+  names the corpora, default all five with manifests here; ``--held-out`` runs
+  only some folds). ASED and emotiontts need ``SER_DATA_ROOT`` (data_manifests/README.md).
 - ``stream``: LOCO trainings scored as deployment sees them: per held-out
   speaker, utterances in a fixed shuffled order, normalised with running
   statistics primed by the global ones and updated utterance by utterance
