@@ -42,6 +42,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from ser import audio, features, manifest  # noqa: E402
+from ser.errors import cli_guard  # noqa: E402
 from ser.normalize import active_mask  # noqa: E402
 
 SR = audio.SR
@@ -187,6 +188,7 @@ def load_model(path, sets):
     return ArousalModel(config, arrays, str(path))
 
 
+@cli_guard("bench_sessions")
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", default=None, help="exported .npz (default: the shipped model)")
