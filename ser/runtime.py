@@ -483,7 +483,7 @@ class ArousalModel:
         [0, 1) is an InputError naming ``where``."""
         if not 0.0 <= value < 1.0:
             raise InputError(where, f"must be at least 0 and below 1, not {value:g}")
-        self.normalisation.keep_offset = float(value)
+        self.keep_offset = float(value)  # the Normalisation part's, through the property
 
     # -- statistics ----------------------------------------------------------
 
