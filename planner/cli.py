@@ -1,7 +1,12 @@
-"""``pddl-plan DOMAIN PROBLEM [--time-limit S] [--first] [--json]``.
+"""``pddl-plan DOMAIN PROBLEM [--time-limit S] [--first] [--patience S] [--out PREFIX] [--json]``.
 
 The best plan found goes to stdout in IPC format (or as one JSON object with
-``--json``); statistics and each improvement go to stderr. Exit codes:
+``--json``); statistics and each improvement (makespan, seconds) go to stderr as
+they are found. The search is anytime: it stops at ``--time-limit``, once it has
+proved the incumbent optimal for its own search space, or after ``--patience``
+seconds without an improvement (default 5); ``--first`` stops at the first plan.
+``--out PREFIX`` writes every improved plan as PREFIX.1, PREFIX.2, ... (the IPC
+anytime convention); ``--seed-plan FILE`` starts from a known valid plan. Exit codes:
 0 a plan was printed; 1 proved unsolvable (the search space is exhausted);
 3 no plan within the time limit; 2 bad input (one line naming file:line:col);
 130 interrupted (the best plan so far, if any, is still printed).
@@ -17,7 +22,10 @@ import time
 from .errors import EXIT_INTERRUPTED, guard
 from .ground import ground
 from .pddl import load
+from .plan import parse_ipc
 from .search import NoPlanError, Unsolvable, plan
+
+PATIENCE = 5.0  # seconds without an improvement after which the anytime search stops
 
 EXIT_PLAN, EXIT_UNSOLVABLE, EXIT_TIMEOUT = 0, 1, 3
 
@@ -39,10 +47,18 @@ def plan_main(argv: list[str] | None = None) -> int:
     ap.add_argument("problem")
     ap.add_argument("--time-limit", type=float, default=60.0, help="seconds (default 60)")
     ap.add_argument("--first", action="store_true", help="stop at the first plan (no anytime improvement)")
+    ap.add_argument("--patience", type=float, default=PATIENCE,
+                    help=f"stop after this many seconds without an improvement (default {PATIENCE:g}; 0: never)")
+    ap.add_argument("--out", metavar="PREFIX", help="write each improved plan to PREFIX.1, PREFIX.2, ...")
+    ap.add_argument("--seed-plan", metavar="FILE", help="a valid plan to start from and improve on")
     ap.add_argument("--json", action="store_true", help="print the plan as one JSON object")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
     domain, problem = load(args.domain, args.problem)
+    seed = None
+    if args.seed_plan:
+        with open(args.seed_plan, encoding="utf-8") as f:
+            seed = parse_ipc(f.read(), args.seed_plan)
     task = ground(domain, problem)
     print(f";; grounded {len(task.actions)} actions, {len(task.atoms)} atoms, {len(task.fluents)} fluents "
           f"in {time.monotonic() - t0:.2f} s", file=sys.stderr)
@@ -51,11 +67,16 @@ def plan_main(argv: list[str] | None = None) -> int:
     def improved(p):
         best.append(p)
         print(f";; plan {len(best)}: makespan {p.makespan:.3f}, {len(p)} actions, "
-              f"at {time.monotonic() - t0:.2f} s", file=sys.stderr, flush=True)
+              f"at {time.monotonic() - t0:.2f} s ({p.stats.get('found_by', 'search')})",
+              file=sys.stderr, flush=True)
+        if args.out:
+            with open(f"{args.out}.{len(best)}", "w", encoding="utf-8") as f:
+                f.write(p.to_ipc())
 
     try:
         result = plan(task, time_limit=max(0.0, args.time_limit - (time.monotonic() - t0)),
-                      anytime=not args.first, on_plan=improved)
+                      anytime=not args.first, on_plan=improved, incumbent=seed,
+                      patience=args.patience if args.patience > 0 else None)
     except NoPlanError as exc:
         print(f"pddl-plan: no plan: {exc.reason}: {exc}", file=sys.stderr)
         return EXIT_UNSOLVABLE if isinstance(exc, Unsolvable) else EXIT_TIMEOUT

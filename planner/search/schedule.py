@@ -35,39 +35,86 @@ class Happening:
     fixed: bool = False  # the end of an action already running when planning began
 
 
+_RESOURCES: dict = {"task": None, "of": {}}  # (action, is_end) -> (reads, writes), per task
+
+
+def _resources(task: Task):
+    """What each snap reads and writes, atoms and fluents in one numbering (fluent f is -1 - f)."""
+    if _RESOURCES["task"] is not task:
+        _RESOURCES["task"], _RESOURCES["of"] = task, {}
+    cache, actions = _RESOURCES["of"], task.actions
+
+    def of(key):
+        v = cache.get(key)
+        if v is None:
+            snap = actions[key[0]].end if key[1] else actions[key[0]].start
+            reads = tuple(snap.reads_atoms) + tuple(-1 - f for f in snap.reads_fluents)
+            writes = tuple(snap.writes_atoms) + tuple(-1 - f for f in snap.writes_fluents)
+            v = cache[key] = (reads, writes)
+        return v
+    return of
+
+
 def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happening]:
-    """Earliest start times that keep every interfering pair in order (see module doc)."""
-    snaps = [task.actions[h.action].start if h.kind != "end" else task.actions[h.action].end for h in seq]
+    """Earliest start times that keep every interfering pair in order (see module doc).
+
+    Two snaps interfere when one writes what the other reads or writes, so the latest
+    interfering predecessor of a happening is found per resource: the latest writer of
+    each resource it reads or writes, and the latest reader of each resource it writes.
+    """
     n = len(seq)
-    preds: list[list[tuple[int, object]]] = [[] for _ in range(n)]
-    start_of: dict[int, int] = {}
+    of = _resources(task)
+    res = [of((h.action, h.kind == "end")) for h in seq]
+    after: dict[int, tuple[int, float]] = {}  # end j -> (its start, duration)
+    before: dict[int, tuple[int, float]] = {}  # start i -> (its end, duration)
     open_starts: dict[int, list[int]] = {}
     for j, h in enumerate(seq):
-        for i in range(j):
-            if snaps[i].interferes(snaps[j]):
-                preds[j].append((i, SEP))
         if h.kind == "start":
             open_starts.setdefault(h.action, []).append(j)
         elif h.kind == "end" and not h.fixed:
             i = open_starts[h.action].pop(0)
-            start_of[j] = i
-            preds[j].append((i, h.duration))
-            preds[i].append((j, -h.duration))
+            after[j] = (i, h.duration)
+            before[i] = (j, h.duration)
     times = [h.time if h.fixed else now for h in seq]
+    fixed = [h.fixed for h in seq]
+    ends = [h.kind == "end" for h in seq]
     for _ in range(4 * n + 4):
         changed = False
-        for j, h in enumerate(seq):
-            if h.fixed:
-                continue
-            lb = now
-            for i, w in preds[j]:
-                if w is SEP:
-                    w = EPSILON if _on_grid(times[i]) else EPSILON + 1e-6
-                lb = max(lb, times[i] + w)
-            if h.kind != "end":
-                lb = ceil_ms(lb)
-            if lb > times[j] + 1e-12:
-                times[j], changed = lb, True
+        last_w: dict[int, float] = {}  # resource -> latest (time + separation) of a writer
+        last_r: dict[int, float] = {}
+        for j in range(n):
+            reads, writes = res[j]
+            if not fixed[j]:
+                lb = now
+                for x in reads:
+                    v = last_w.get(x)
+                    if v is not None and v > lb:
+                        lb = v
+                for x in writes:
+                    v = last_w.get(x)
+                    if v is not None and v > lb:
+                        lb = v
+                    v = last_r.get(x)
+                    if v is not None and v > lb:
+                        lb = v
+                if j in after:
+                    i, d = after[j]
+                    lb = max(lb, times[i] + d)
+                elif j in before:
+                    e, d = before[j]
+                    lb = max(lb, times[e] - d)
+                if not ends[j]:
+                    lb = ceil_ms(lb)
+                if lb > times[j] + 1e-12:
+                    times[j], changed = lb, True
+            t = times[j]
+            s = t + (EPSILON if _on_grid(t) else EPSILON + 1e-6)
+            for x in reads:
+                if s > last_r.get(x, -math.inf):
+                    last_r[x] = s
+            for x in writes:
+                if s > last_w.get(x, -math.inf):
+                    last_w[x] = s
         if not changed:
             break
     else:

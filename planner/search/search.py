@@ -24,7 +24,8 @@ from ..plan import Plan, Step
 from ..state import State
 from ..task import EPSILON, TOLERANCE, Condition, Task, apply, evaluate, fluents_of, uses_duration
 from .heuristic import INF, RelaxedPlanHeuristic, linear_in
-from .schedule import Happening, check, compress
+from .postopt import Polisher
+from .schedule import Happening, check, compress, happenings_of
 
 
 class NoPlanError(Exception):
@@ -365,7 +366,7 @@ def _to_plan(task: Task, seq: list[Happening]) -> Plan:
     return Plan(steps)
 
 
-def _finish(task, searcher, root, fixed, goal) -> tuple[Plan, float]:
+def _finish_seq(task, root, fixed, goal) -> tuple[list[Happening], float]:
     """Compress the found sequence; keep the search's own timing if compression breaks it."""
     seq = _extract(goal)
     # the ends of actions already running belong in the sequence, at their place
@@ -374,8 +375,7 @@ def _finish(task, searcher, root, fixed, goal) -> tuple[Plan, float]:
     squeezed = compress(task, full, root.time)
     if check(task, squeezed, root.atoms, root.values, run) is None:
         full = squeezed
-    plan = _to_plan(task, full)
-    return plan, max([h.time + (h.duration if h.kind == "start" else 0) for h in full] + [root.time])
+    return full, max([h.time + (h.duration if h.kind == "start" else 0) for h in full] + [root.time])
 
 
 def _merge_fixed(seq: list[Happening], fixed: list[Happening]) -> list[Happening]:
@@ -435,47 +435,92 @@ def _remap(e, fmap):
 
 
 def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, anytime: bool = False,
-         on_plan=None) -> Plan:
+         on_plan=None, incumbent: Plan | None = None, patience: float | None = None,
+         polish: bool | None = None) -> Plan:
     """A valid plan from ``state`` (default: the task's initial state).
 
     ``anytime``: keep improving the makespan until ``time_limit`` and return the best;
     otherwise return the first plan. ``on_plan(plan)`` is called for each improvement.
+    ``incumbent``: a known valid plan (e.g. a constructive one) to start from and beat;
+    one the ground checker rejects is ignored (``stats["incumbent"]`` says why).
+    ``patience``: in anytime mode, stop once this many seconds pass without an improvement.
+    ``polish`` (default: ``anytime``): post-optimise each plan (``postopt``) before it counts.
     Steps are the actions to start (absolute times >= state.time); running actions
     are not repeated. Raises Unsolvable (search space exhausted) or Timeout.
     """
     t0 = _time.monotonic()
     deadline = t0 + time_limit
+    polish = anytime if polish is None else polish
     if state is not None:
         task = regrounded(task, state)
     searcher = Searcher(task)
     root, fixed = _root(task, state)
+    run = [(e, a, d) for e, a, d, _ in root.running]
+    polisher = Polisher(task, root.atoms, root.values, run, root.time)
+    best: list = []  # [makespan, Plan, seq]
+    last_gain = [t0]
+    stats: dict = {}
+
+    def offer(makespan, seq, how):
+        if best and makespan >= best[0] - TOLERANCE:
+            return
+        p = _to_plan(task, seq)
+        p.stats = {"found_by": how, "at_s": round(_time.monotonic() - t0, 3)}
+        best[:] = [makespan, p, seq]
+        last_gain[0] = _time.monotonic()
+        if on_plan:
+            on_plan(p)
+
+    def improve(seq):
+        if polish:
+            polisher.improve(seq, deadline, on_better=lambda got: offer(got[0], got[1], "postopt"))
+
+    if incumbent is not None:
+        try:
+            seq = sorted(happenings_of(task, incumbent, run), key=lambda h: (h.time, h.kind != "end"))
+            got = polisher.evaluate(polisher.draft(seq))
+            why = None if got is not None else check(task, seq, root.atoms, root.values, run)
+        except (ValueError, KeyError, IndexError) as exc:  # an action the task lacks, an end without start
+            got, why = None, str(exc)
+        if got is None:
+            stats["incumbent"] = f"rejected: {why}"
+        else:
+            stats["incumbent"] = f"makespan {got[0]:.3f}"
+            offer(got[0], got[1], "incumbent")
+            improve(got[1])
     goal, exhausted = searcher.ehc(root, deadline), False
     if goal is None:
         goal, exhausted = searcher.eager(root, deadline)
-    if goal is None:
+    if goal is None and not best:
         raise (Unsolvable if exhausted else Timeout)(
             "search space exhausted" if exhausted else f"no plan within {time_limit:g} s")
-    best, makespan = _finish(task, searcher, root, fixed, goal)
-    first_s = round(_time.monotonic() - t0, 3)
-    best.stats = {"first_plan_s": first_s}
-    if on_plan:
-        on_plan(best)
-    if anytime:  # bounded greedy restarts: each must end earlier (in search time) than the last
-        bound, rounds = goal.time, 1
-        while _time.monotonic() < deadline:
-            goal, exhausted = searcher.eager(root, deadline, bound=bound - EPSILON)
+    rounds = 0
+    if goal is not None:
+        rounds = 1
+        stats["first_plan_s"] = round(_time.monotonic() - t0, 3)
+        seq, makespan = _finish_seq(task, root, fixed, goal)
+        offer(makespan, seq, "search")
+        improve(seq)
+
+    def patient():
+        return patience is None or _time.monotonic() - last_gain[0] < patience
+
+    if anytime and goal is not None:  # bounded greedy restarts: each must end earlier (in search time)
+        bound = goal.time
+        while _time.monotonic() < deadline and patient():
+            until = deadline if patience is None else min(deadline, last_gain[0] + patience)
+            goal, exhausted = searcher.eager(root, until, bound=bound - EPSILON)
             if goal is None:
                 break
             bound, rounds = goal.time, rounds + 1
-            p, m = _finish(task, searcher, root, fixed, goal)
-            if m < makespan - TOLERANCE:
-                best, makespan = p, m
-                best.stats = {"first_plan_s": first_s, "improved_at_s": round(_time.monotonic() - t0, 3)}
-                if on_plan:
-                    on_plan(best)
-        best.stats["rounds"] = rounds
-        best.stats["optimal_in_search_space"] = bool(goal is None and exhausted)
-    best.stats.update(makespan=round(makespan, 6), expanded=searcher.expanded,
-                      evaluated=searcher.evaluated, generated=searcher.generated,
-                      seconds=round(_time.monotonic() - t0, 3), steps=len(best))
-    return best
+            seq, makespan = _finish_seq(task, root, fixed, goal)
+            offer(makespan, seq, "search")
+            improve(seq)
+        stats["optimal_in_search_space"] = bool(goal is None and exhausted)
+    result = best[1]
+    result.stats = {**stats, **result.stats, "rounds": rounds}
+    result.stats.update(makespan=round(best[0], 6), expanded=searcher.expanded,
+                        evaluated=searcher.evaluated, generated=searcher.generated,
+                        postopt_checks=polisher.checks,
+                        seconds=round(_time.monotonic() - t0, 3), steps=len(result))
+    return result

@@ -330,9 +330,11 @@ def witness_plan(inst: Instance) -> str:
                 continue
             need = 0.01 - p  # lift pleasure to 0.01, above VAL's slack
             if d >= HIGH:
-                name = "improve-distress" if a >= HIGH else "improve-sadness"
+                # a float a hair below 0.5 is exactly 0.5: distress (>= 0.5), not sadness (< 0.5)
+                distress = a >= HIGH - 1e-9
+                name = "improve-distress" if distress else "improve-sadness"
                 dur = max(SOCIAL_MIN, math.ceil(need / RATE["++"]))
-                pad[c] = [p + RATE["++"] * dur, a - (RATE["--"] * dur if a >= HIGH else 0), d]
+                pad[c] = [p + RATE["++"] * dur, a - (RATE["--"] * dur if distress else 0), d]
             else:
                 name, dur = "improve-boredom", max(SOCIAL_MIN, math.ceil(need / RATE["+"]))
                 pad[c] = [p + 0.01 * dur, a + 0.01 * dur, d + 0.01 * dur]
