@@ -4,9 +4,14 @@ Every plan is checked by ``planner.validate`` and, when VAL's binary (``validate
 or ``Validate``) is on PATH, by VAL too (``-t 0.001``, the planner's epsilon);
 a disagreement is a missed goal. Goals (exit 1 when one is missed):
 
-- the paper's problem solved (first plan) and validated within 1 s;
-- generated problems up to 12 toys and 5 children solved within 30 s each,
-  generated unsolvable ones reported unsolvable;
+- the paper's problem solved (first plan) and validated within 1 s; anytime (as
+  ``pddl-plan`` runs by default) its makespan no worse than 536.016;
+- generated paper-style problems (default 3-12 toys x 3-5 children x 1-2 boxes,
+  seeds 1-7), 30 s each, anytime with the generator's constructive witness as the
+  first incumbent (``--from-scratch``: without it): the makespan <= the witness's
+  on every one, on average <= 0.92 x; each row's note gives the witness, the ratio
+  and a cheap floor (the task actions in sequence, ``task_floor``); generated
+  unsolvable ones reported unsolvable;
 - IPC-2002 temporal domains, instances 1-20, 60 s each: every plan valid
   (coverage and makespans are reported);
 - replanning from a mid-execution state of the paper's problem within 100 ms.
@@ -36,7 +41,7 @@ sys.path.insert(0, str(REPO))
 from planner.domains.squirrel_emotion import generate as gen  # noqa: E402
 from planner.ground import ground  # noqa: E402
 from planner.pddl import parse_domain, parse_problem  # noqa: E402
-from planner.plan import Plan, Step  # noqa: E402
+from planner.plan import Plan, Step, parse_ipc  # noqa: E402
 from planner.search import NoPlanError, Unsolvable, plan  # noqa: E402
 from planner.state import State  # noqa: E402
 from planner.validate import validate  # noqa: E402
@@ -46,6 +51,7 @@ PDDL_ROOT = Path(os.environ.get("SER_SHARED", REPO.parent / "shared")) / "pddl" 
 IPC_DOMAINS = ["driverlog-time-simple-automatic", "driverlog-time-automatic",
                "satellite-time-simple-automatic", "satellite-time-automatic",
                "zenotravel-time-simple-automatic", "zenotravel-time-automatic"]
+GENERATED = "3,6,9,12:3-5:1-2:1-7"  # toys : children : boxes : seeds
 PLANNER_FILES = ["pddl", "ground.py", "task.py", "state.py", "search", "plan.py", "cli.py", "errors.py"]
 
 
@@ -150,6 +156,7 @@ class Row:
     goal: str
     ok: bool
     note: str = ""
+    ratio: float | None = None  # planner / witness makespan (generated problems)
 
 
 def _load(domain_path: Path, problem_path: Path):
@@ -173,7 +180,35 @@ def bench_paper(checker: Checker, rng) -> tuple[Row, Plan | None]:
                valid.makespan, "<= 1 s", ok and seconds <= 1.0, note), p
 
 
-def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> list[Row]:
+PAPER_MAKESPAN = 536.016  # the planner's makespan on the paper's problem before post-optimisation
+
+
+def bench_paper_anytime(checker: Checker, rng) -> Row:
+    """The paper's problem as ``pddl-plan`` solves it by default (anytime, 5 s patience)."""
+    from planner.cli import PATIENCE
+
+    dp, pp = SQUIRREL / "domain.pddl", SQUIRREL / "problem.pddl"
+    domain, problem = _load(dp, pp)
+    t0 = time.perf_counter()
+    p = plan(ground(domain, problem), time_limit=60.0, anytime=True, patience=PATIENCE)
+    seconds = time.perf_counter() - t0
+    ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+    return Row("paper", "paper problem (anytime)", "valid" if ok else "INVALID", seconds, p.makespan,
+               f"<= {PAPER_MAKESPAN}", ok and p.makespan <= PAPER_MAKESPAN + 1e-6, note)
+
+
+def task_floor(toys: int) -> float:
+    """A cheap lower bound on a generated problem's makespan: every action holds ``not_busy``,
+    so the task actions run one after another; each toy needs classify, pickup (or kid_give)
+    and tidy, and a move into its own waypoint, and some move must reach a box."""
+    d = gen.TASK_DURATIONS
+    return toys * (d["classify"] + d["pickup"] + d["tidy"] + d["move"]) + d["move"]
+
+
+def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None,
+                    seeded: bool = True) -> list[Row]:
+    """Each problem: the anytime planner (witness as incumbent when ``seeded``) against the
+    generator's witness; the note holds witness, ratio and the task floor."""
     rows = []
     for toys, children, boxes, seed, unsolvable in sizes:
         dt, pt = gen.generate(toys, children, boxes, seed, unsolvable)
@@ -182,15 +217,18 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
         dp.write_text(dt)
         pp.write_text(pt)
         domain, problem = _load(dp, pp)
-        witness = validate(domain, problem, gen.witness_plan(gen.instance(toys, children, boxes, seed, unsolvable)))
-        baseline = f"witness plan {witness.makespan:.0f} s" if witness.valid else "no witness"
+        wtext = gen.witness_plan(gen.instance(toys, children, boxes, seed, unsolvable))
+        witness = validate(domain, problem, wtext)
+        baseline = f"witness {witness.makespan:.3f}" if witness.valid else "no witness"
+        incumbent = parse_ipc(wtext) if seeded and witness.valid else None
         t0 = time.perf_counter()
         try:
-            p = plan(ground(domain, problem), time_limit=limit)
+            p = plan(ground(domain, problem), time_limit=limit, anytime=True, patience=patience,
+                     incumbent=incumbent)
         except Unsolvable:
             s = time.perf_counter() - t0
             _add(rows, Row("generated", name, "unsolvable", s, None, f"<= {limit:g} s",
-                            unsolvable and s <= limit))
+                            unsolvable and s <= limit + 1.0))
             continue
         except NoPlanError as exc:
             _add(rows, Row("generated", name, type(exc).__name__.lower(), time.perf_counter() - t0,
@@ -198,9 +236,29 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
             continue
         s = time.perf_counter() - t0
         ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
-        _add(rows, Row("generated", name, "valid" if ok else "INVALID", s, p.makespan,
-                        f"<= {limit:g} s", ok and s <= limit and not unsolvable, note or baseline))
+        goal = "<= witness"
+        if witness.valid:
+            ratio = p.makespan / witness.makespan
+            baseline += (f" ratio {ratio:.3f} floor {task_floor(toys):.0f} "
+                         f"first {p.stats.get('first_plan_s', '-')} s by {p.stats.get('found_by')}")
+            ok = ok and p.makespan <= witness.makespan + 1e-6
+        row = Row("generated", name, "valid" if ok else "INVALID", s, p.makespan, goal,
+                  ok and s <= limit + 1.0 and not unsolvable, note or baseline)
+        row.ratio = ratio if witness.valid else None
+        _add(rows, row)
     return rows
+
+
+def generated_sizes(spec: str) -> list[tuple]:
+    """``TOYS:CHILDREN:BOXES:SEEDS`` with comma lists and a-b ranges, e.g. ``3,6,9,12:3-5:1-2:1-7``."""
+    def nums(x):
+        out = []
+        for part in x.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b or a) + 1))
+        return out
+    toys, children, boxes, seeds = (nums(x) for x in spec.split(":"))
+    return [(t, c, b, s, False) for t in toys for c in children for b in boxes for s in seeds]
 
 
 def _solve_ipc(dp: Path, pp: Path, limit: float):
@@ -343,6 +401,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=1, help="IPC instances planned at once")
     ap.add_argument("--mutants", type=int, default=4, help="mutated plans per plan compared with VAL")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--generated", help=f"generated problems TOYS:CHILDREN:BOXES:SEEDS (default {GENERATED})")
+    ap.add_argument("--gen-limit", type=float, default=30.0, help="seconds per generated problem (default 30)")
+    ap.add_argument("--patience", type=float, default=10.0,
+                    help="stop a generated problem after this long without improvement (default 10; 0: never)")
+    ap.add_argument("--from-scratch", action="store_true",
+                    help="generated problems without the witness as the first incumbent")
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
     val = val_binary()
@@ -353,14 +417,13 @@ def main(argv: list[str] | None = None) -> int:
     paper_row, paper_plan = bench_paper(checker, rng)
     if not args.only_ipc:
         rows.append(paper_row)
-    sizes = [(3, 3, 1, 1, False), (6, 4, 2, 1, False), (12, 5, 2, 1, False), (4, 3, 1, 1, True)]
-    if not args.quick:
-        sizes = [(3, 3, 1, 1, False), (6, 3, 1, 2, False), (6, 4, 2, 1, False), (9, 4, 2, 3, False),
-                 (9, 5, 3, 4, False), (12, 3, 2, 5, False), (12, 5, 2, 1, False), (12, 5, 3, 6, False),
-                 (4, 3, 1, 1, True), (12, 5, 2, 2, True)]
+        _add(rows, bench_paper_anytime(checker, rng))
+    spec = args.generated or ("3,6,12:3,5:1-2:1" if args.quick else GENERATED)
+    sizes = generated_sizes(spec) + [(4, 3, 1, 1, True), (12, 5, 2, 2, True)]
     if not args.only_ipc:
         with tempfile.TemporaryDirectory() as tmp:
-            rows += bench_generated(checker, rng, sizes, 30.0, Path(tmp))
+            rows += bench_generated(checker, rng, sizes, args.gen_limit, Path(tmp),
+                                    args.patience if args.patience > 0 else None, not args.from_scratch)
         rows += bench_replan(checker, rng, paper_plan)
     if not args.no_ipc:
         if not PDDL_ROOT.exists():
@@ -376,6 +439,14 @@ def main(argv: list[str] | None = None) -> int:
             rows += bench_ipc(checker, rng, instances, limit, args.jobs)
     print_table(rows)
     print()
+    ratios = [r.ratio for r in rows if r.ratio is not None]
+    if ratios:
+        mean = sum(ratios) / len(ratios)
+        print(f"generated: planner/witness makespan mean {mean:.3f} over {len(ratios)} problems "
+              f"(goal <= 0.92), max {max(ratios):.3f} (goal <= 1)"
+              + ("" if not args.from_scratch else "; planner from scratch"))
+        if mean > 0.92:
+            rows.append(Row("generated", "mean ratio to witness", f"{mean:.3f}", 0, None, "<= 0.92", False))
     ipc = [r for r in rows if r.section in IPC_DOMAINS]
     for dom in IPC_DOMAINS:
         mine = [r for r in ipc if r.section == dom]

@@ -122,22 +122,27 @@ class Polisher:
         return max([h.time + (h.duration if h.kind == "start" else 0.0) for h in seq] + [self.now]), seq
 
     # ----------------------------------------------------------------- moves
-    def improve(self, seq: list[Happening], deadline: float, on_better=None):
-        """The shortest plan the moves reach from ``seq`` by ``deadline``: (makespan, seq)."""
+    def improve(self, seq: list[Happening], deadline: float, on_better=None, patience: float | None = None):
+        """The shortest plan the moves reach from ``seq`` by ``deadline`` (or ``patience``
+        seconds without a gain of at least 0.01 %): (makespan, seq)."""
         best = self.evaluate(self.draft(seq))
         if best is None:
             return None
         draft = self.draft(best[1])
+        last, mark = _time.monotonic(), best[0]
         while _time.monotonic() < deadline:
             before = best[0]
             for move in (self.shrink, self.eliminate, self.merge, self.transfer, self.substitute):
-                got = move(draft, best[0], deadline)
+                until = deadline if patience is None else min(deadline, last + patience)
+                got = move(draft, best[0], until)
                 if got is not None and got[1][0] < best[0] - GAIN:
                     draft, best = got
+                    if best[0] < mark * (1 - 1e-4):
+                        last, mark = _time.monotonic(), best[0]
                     if on_better:
                         on_better(best)
-                if _time.monotonic() > deadline:
-                    break
+                if _time.monotonic() > until:
+                    return best
             if best[0] >= before - GAIN:
                 break
         return best

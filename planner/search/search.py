@@ -464,16 +464,18 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     def offer(makespan, seq, how):
         if best and makespan >= best[0] - TOLERANCE:
             return
+        if not best or makespan < best[0] * (1 - 1e-4):  # gains under 0.01 % do not renew patience
+            last_gain[0] = _time.monotonic()
         p = _to_plan(task, seq)
         p.stats = {"found_by": how, "at_s": round(_time.monotonic() - t0, 3)}
         best[:] = [makespan, p, seq]
-        last_gain[0] = _time.monotonic()
         if on_plan:
             on_plan(p)
 
-    def improve(seq):
+    def improve(seq, until=None):
         if polish:
-            polisher.improve(seq, deadline, on_better=lambda got: offer(got[0], got[1], "postopt"))
+            polisher.improve(seq, deadline if until is None else min(until, deadline),
+                             on_better=lambda got: offer(got[0], got[1], "postopt"), patience=patience)
 
     if incumbent is not None:
         try:
@@ -487,7 +489,7 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
         else:
             stats["incumbent"] = f"makespan {got[0]:.3f}"
             offer(got[0], got[1], "incumbent")
-            improve(got[1])
+            improve(got[1], t0 + time_limit / 3)  # the rest of the time for the search's own plans
     goal, exhausted = searcher.ehc(root, deadline), False
     if goal is None:
         goal, exhausted = searcher.eager(root, deadline)
