@@ -324,10 +324,11 @@ class Polisher:
         return d.without(dropped)
 
     def _replacement(self, a: int, dur: float, atoms, values):
-        """An action with at least ``a``'s lasting effects that can start in (atoms, values)."""
+        """An action with at least ``a``'s lasting effects that can start in (atoms, values);
+        for an action of a numeric role, one that makes the same changes at least as large."""
         need = self.net_adds[a]
         if not need:
-            return None
+            return next(iter(self._alternatives(a, dur, atoms, values, slower=True)), None)
         first = min(need, key=lambda p: len(self.by_add.get(p, ())))
         for b in self.by_add.get(first, ()):
             if b == a or not need <= self.net_adds[b]:
@@ -428,17 +429,22 @@ class Polisher:
                 d = draft.copy()
                 d.occs[o] = [b, db]
                 got = self.evaluate(d)
+                if got is None:  # later steps may need a repair: another strategy, or none
+                    d = self._justify(d, set())
+                    got = None if d is None else self.evaluate(d)
                 if got is None:
                     continue
                 if got[0] < current - GAIN:
                     return d, got
-                if got[0] <= current + GAIN:  # as long: worth it if the freed margin can be cut
+                if got[0] <= current * 1.02:  # about as long: worth it if the freed margin can be cut
                     shrunk = self.shrink(d, got[0], deadline)
+                    if shrunk is not None and shrunk[1][0] >= current - GAIN:
+                        shrunk = self.eliminate(shrunk[0], shrunk[1][0], deadline) or shrunk
                     if shrunk is not None and shrunk[1][0] < current - GAIN:
                         return shrunk
         return None
 
-    def _alternatives(self, a: int, dur: float, atoms, values):
+    def _alternatives(self, a: int, dur: float, atoms, values, slower: bool = False):
         task = self.task
         act = task.actions[a]
         need, sig = self.net_adds[a], self.sig[a]
@@ -455,6 +461,9 @@ class Polisher:
                 continue
             bact = task.actions[b]
             if not bact.start.condition.pos <= atoms or bact.start.condition.neg & atoms:
+                continue
+            after = (atoms - bact.start.effect.delete) | bact.start.effect.add
+            if not bact.invariant.pos <= after or bact.invariant.neg & after:
                 continue
             if bact.durative != act.durative:
                 continue
@@ -474,7 +483,7 @@ class Polisher:
                         if one > 0:
                             db = max(db, want / one)
                     db = min(hi, ceil_ms(db))
-                if db >= dur - 1e-9 and self.flexible[a]:
+                if db >= dur - 1e-9 and self.flexible[a] and not slower:
                     continue
             else:
                 db = min(max(dur, lo), hi) if self.flexible[b] else (lo if bact.durative else 0.0)
