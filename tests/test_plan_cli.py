@@ -86,3 +86,31 @@ def test_cli_timeout(pddl_bench_root, capsys):
                     "--time-limit", "0"])
     assert rc == EXIT_TIMEOUT
     assert "timeout" in capsys.readouterr().err
+
+
+def test_cli_anytime_writes_each_improvement(tmp_path, capsys):
+    # the paper's problem: the search's plan, then shorter ones from post-optimisation
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+    prefix = tmp_path / "plan"
+    rc = plan_main([str(here / "domain.pddl"), str(here / "problem.pddl"), "--out", str(prefix),
+                    "--patience", "1", "--time-limit", "20"])
+    assert rc == EXIT_PLAN
+    out, err = capsys.readouterr()
+    found = sorted(tmp_path.glob("plan.*"), key=lambda p: int(p.suffix[1:]))
+    improvements = [ln for ln in err.splitlines() if ln.startswith(";; plan ")]
+    assert len(found) == len(improvements) >= 2
+    spans = [parse_ipc(p.read_text()).makespan for p in found]
+    assert spans == sorted(spans, reverse=True) and spans[-1] < spans[0]
+    assert parse_ipc(out).makespan == spans[-1] and found[-1].read_text() == out
+
+
+def test_cli_first_stops_at_the_first_plan(tmp_path, capsys):
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+    prefix = tmp_path / "plan"
+    rc = plan_main([str(here / "domain.pddl"), str(here / "problem.pddl"), "--first", "--out", str(prefix)])
+    assert rc == EXIT_PLAN
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.1"]
