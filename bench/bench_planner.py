@@ -223,8 +223,9 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
         incumbent = parse_ipc(wtext) if seeded and witness.valid else None
         t0 = time.perf_counter()
         try:
-            p = plan(ground(domain, problem), time_limit=limit, anytime=True, patience=patience,
-                     incumbent=incumbent)
+            task = ground(domain, problem)  # grounding counts against the limit, as in pddl-plan
+            p = plan(task, time_limit=max(0.1, limit - (time.perf_counter() - t0)), anytime=True,
+                     patience=patience, incumbent=incumbent)
         except Unsolvable:
             s = time.perf_counter() - t0
             _add(rows, Row("generated", name, "unsolvable", s, None, f"<= {limit:g} s",

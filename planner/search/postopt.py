@@ -131,26 +131,29 @@ class Polisher:
         draft = self.draft(best[1])
         last, mark = _time.monotonic(), best[0]
         while _time.monotonic() < deadline:
-            before = best[0]
-            for move in (self.shrink, self.eliminate, self.merge, self.transfer, self.substitute):
+            # the cheap moves first; after any gain, start again from them
+            for move in (self.shrink, self.merge, self.transfer, self.substitute, self.eliminate):
                 until = deadline if patience is None else min(deadline, last + patience)
                 got = move(draft, best[0], until)
+                if _time.monotonic() > until and (got is None or got[1][0] >= best[0] - GAIN):
+                    return best
                 if got is not None and got[1][0] < best[0] - GAIN:
                     draft, best = got
                     if best[0] < mark * (1 - 1e-4):
                         last, mark = _time.monotonic(), best[0]
                     if on_better:
                         on_better(best)
-                if _time.monotonic() > until:
-                    return best
-            if best[0] >= before - GAIN:
-                break
+                    break
+            else:
+                break  # no move helps: a local optimum
         return best
 
     def shrink(self, draft: Draft, current: float, deadline: float):
         """Every free duration cut to what the later numeric conditions allow (see module doc)."""
         out = None
         for reverse in (True, False):
+            if _time.monotonic() > deadline:
+                break
             d = draft.copy()
             if not self._shrink_linear(d, reverse):
                 continue
@@ -231,8 +234,9 @@ class Polisher:
             rates = self._rates(a, states[rs][1], states[re_][1], dur)
             if rates is None:
                 continue
-            # per checkpoint, the margin lost per second cut
-            slack = dur - lo
+            # per checkpoint, the margin lost per second cut; ``full_cut``: the whole duration
+            # may go (its own conditions aside), so the action is not needed
+            slack, full_cut = dur - lo, True
             hits = []
             for k, cp in enumerate(cps):
                 rank, phase, grad, margin, strict = cp
@@ -248,8 +252,13 @@ class Polisher:
                     break
                 hits.append((k, g))
                 if g > 0:
-                    slack = min(slack, max(0.0, (margin - (1e-7 if strict else 0.0)) / g))
-            new = max(ceil_ms(lo), ceil_ms(dur - slack))
+                    room = max(0.0, (margin - (1e-7 if strict else 0.0)) / g)
+                    slack = min(slack, room)
+                    full_cut = full_cut and room >= dur - 1e-9
+            if slack >= dur - 1e-9 and full_cut and not self.net_adds[a]:
+                new = 0.0  # nothing later needs it at all: drop it
+            else:
+                new = max(ceil_ms(lo), ceil_ms(dur - slack))
             if new >= dur - 1e-9:
                 continue
             cut = dur - new
@@ -258,6 +267,9 @@ class Polisher:
                 cps[k] = (rank, phase, grad, margin - g * cut, strict)
             d.occs[o][1] = new
             changed = True
+        drop = {o for o, (_, dur) in enumerate(d.occs) if dur == 0.0}
+        if drop:
+            d.occs, d.order = (lambda x: (x.occs, x.order))(d.without(drop))
         return changed
 
     def _shrink_checked(self, draft: Draft, current: float, deadline: float):
@@ -283,7 +295,9 @@ class Polisher:
 
     def eliminate(self, draft: Draft, current: float, deadline: float):
         """Drop one action and what it alone enabled; repair a broken step by a same-effect one."""
-        order = sorted(range(len(draft.occs)), key=lambda o: -draft.occs[o][1])
+        # actions of a numeric role only (no lasting atom effect) are dropped by ``shrink``
+        order = sorted((o for o in range(len(draft.occs)) if self.net_adds[draft.occs[o][0]]
+                        or not self.flexible[draft.occs[o][0]]), key=lambda o: -draft.occs[o][1])
         for o in order:
             if _time.monotonic() > deadline:
                 return None
@@ -343,33 +357,28 @@ class Polisher:
         return None
 
     def merge(self, draft: Draft, current: float, deadline: float):
-        """Two occurrences of one free-duration action as one (the later one's time added)."""
-        seen: dict[int, list[int]] = {}
-        for o, (a, _) in enumerate(draft.occs):
-            if self.flexible[a]:
-                seen.setdefault(a, []).append(o)
-        for a, occ in seen.items():
-            lo_hi = None
-            for i, j in zip(occ, occ[1:]):
-                if _time.monotonic() > deadline:
-                    return None
-                d = draft.copy()
-                total = d.occs[i][1] + d.occs[j][1]
-                if lo_hi is None:
-                    lo_hi = self.task.duration_bounds(self.task.actions[a], self.values)
-                d.occs[i][1] = min(total, lo_hi[1]) if lo_hi[1] >= lo_hi[0] else total
-                rest = total - d.occs[i][1]
-                if rest > 1e-9:
-                    d.occs[j][1] = max(rest, lo_hi[0], 0.001)
-                    d.occs[i][1] = total - d.occs[j][1]
-                    if d.occs[i][1] < lo_hi[0]:
-                        continue
-                    d2 = d
-                else:
-                    d2 = d.without({j})
-                got = self.evaluate(d2)
-                if got is not None and got[0] < current - GAIN:
-                    return d2, got
+        """Each run of one free-duration action's occurrences as one (the later ones' time added
+        to the first, up to its bound), all at once; kept only if the plan stays valid."""
+        d, dropped, first = draft.copy(), set(), {}
+        bounds = {}
+        for o, (a, dur) in enumerate(d.occs):
+            if not self.flexible[a]:
+                continue
+            if a not in bounds:
+                bounds[a] = self.task.duration_bounds(self.task.actions[a], self.values)
+            lo, hi = bounds[a]
+            keep = first.get(a)
+            if keep is not None and d.occs[keep][1] + dur <= hi + 1e-9 and lo <= hi:
+                d.occs[keep][1] = round(d.occs[keep][1] + dur, 6)
+                dropped.add(o)
+            else:
+                first[a] = o
+        if not dropped or _time.monotonic() > deadline:
+            return None
+        d = d.without(dropped)
+        got = self.evaluate(d)
+        if got is not None and got[0] < current - GAIN:
+            return d, got
         return None
 
     def transfer(self, draft: Draft, current: float, deadline: float):
@@ -438,8 +447,6 @@ class Polisher:
                     return d, got
                 if got[0] <= current * 1.02:  # about as long: worth it if the freed margin can be cut
                     shrunk = self.shrink(d, got[0], deadline)
-                    if shrunk is not None and shrunk[1][0] >= current - GAIN:
-                        shrunk = self.eliminate(shrunk[0], shrunk[1][0], deadline) or shrunk
                     if shrunk is not None and shrunk[1][0] < current - GAIN:
                         return shrunk
         return None
