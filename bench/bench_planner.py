@@ -12,8 +12,12 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   on every one, on average <= 0.92 x; each row's note gives the witness, the ratio
   and a cheap floor (the task actions in sequence, ``task_floor``); generated
   unsolvable ones reported unsolvable;
-- IPC-2002 temporal domains, instances 1-20, 60 s each: every plan valid
-  (coverage and makespans are reported);
+- IPC-2002 temporal domains, instances 1-20, 60 s each (``pddl-plan`` as users
+  run it: anytime, default patience): every plan valid (coverage and makespans are
+  reported); when POPF or OPTIC is on PATH (``popf``/``popf3-clp``,
+  ``optic``/``optic-clp``), each runs on the same instances and limit, its plans
+  checked by VAL: coverage at least each one's per domain, makespan sum over the
+  instances all solve no worse than the better one's;
 - replanning from a mid-execution state of the paper's problem within 100 ms.
 
     python bench/bench_planner.py            # everything (IPC part: up to 2 h)
@@ -265,7 +269,7 @@ def generated_sizes(spec: str) -> list[tuple]:
 def _solve_ipc(dp: Path, pp: Path, limit: float):
     t0 = time.perf_counter()
     try:
-        r = subprocess.run([sys.executable, "-m", "planner.cli", str(dp), str(pp), "--first",
+        r = subprocess.run([sys.executable, "-m", "planner.cli", str(dp), str(pp),
                             "--json", "--time-limit", str(limit)], capture_output=True,
                            text=True, timeout=limit + 60, cwd=REPO)
     except subprocess.TimeoutExpired:
@@ -273,8 +277,90 @@ def _solve_ipc(dp: Path, pp: Path, limit: float):
     return r, time.perf_counter() - t0
 
 
+#: reference planners, each under the names its builds use; called when on PATH
+REFERENCES = {"popf": ("popf", "popf3-clp", "popf2"), "optic": ("optic", "optic-clp", "optic-cplex")}
+_PLAN_LINE = re.compile(r"^\s*\d+(\.\d+)?\s*:\s*\([^()]*\)\s*\[\s*\d+(\.\d+)?\s*\]\s*$")
+
+
+def reference_planners() -> dict[str, str]:
+    found = {}
+    for name, binaries in REFERENCES.items():
+        for b in binaries:
+            path = shutil.which(b)
+            if path:
+                found[name] = path
+                break
+    return found
+
+
+def run_reference(binary: str, dp: Path, pp: Path, limit: float) -> tuple[str | None, float]:
+    """The last complete plan a reference planner printed within ``limit`` s (None if none)."""
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run([binary, str(dp), str(pp)], capture_output=True, text=True, timeout=limit)
+        out = r.stdout
+    except subprocess.TimeoutExpired as exc:
+        out = exc.stdout.decode(errors="replace") if isinstance(exc.stdout, bytes) else (exc.stdout or "")
+    groups, current = [], []
+    for line in out.splitlines():
+        if _PLAN_LINE.match(line):
+            current.append(line.strip())
+        elif current:
+            groups.append(current)
+            current = []
+    if current:
+        groups.append(current)
+    return ("\n".join(groups[-1]) + "\n" if groups else None), time.perf_counter() - t0
+
+
+def bench_references(checker: Checker, rng, instances, limit: float, refs: dict[str, str]) -> list[Row]:
+    """POPF / OPTIC on the same IPC instances; a plan counts when VAL (else ours) accepts it."""
+    rows = []
+    for name, binary in refs.items():
+        for dom in IPC_DOMAINS:
+            for i in instances:
+                dp, pp = PDDL_ROOT / dom / "domain.pddl", PDDL_ROOT / dom / "instances" / f"instance-{i}.pddl"
+                if not pp.exists():
+                    continue
+                text, s = run_reference(binary, dp, pp, limit)
+                if text is None:
+                    _add(rows, Row(f"{dom} [{name}]", f"instance-{i}", "no plan", s, None, "(ref)", True))
+                    continue
+                if checker.val:
+                    ok = run_val(checker.val, dp, pp, text)[0]
+                else:
+                    domain, problem = _load(dp, pp)
+                    ok = validate(domain, problem, text).valid
+                _add(rows, Row(f"{dom} [{name}]", f"instance-{i}", "valid" if ok else "invalid", s,
+                               parse_ipc(text).makespan, "(ref)", True))
+    return rows
+
+
+def compare_references(rows: list[Row], refs: dict[str, str]) -> list[Row]:
+    """Per domain: coverage against each reference's, makespan sum on commonly solved instances."""
+    missed = []
+    for dom in IPC_DOMAINS:
+        ours = {r.name: r.makespan for r in rows if r.section == dom and r.status == "valid"}
+        if not any(r.section == dom for r in rows):
+            continue
+        theirs = {n: {r.name: r.makespan for r in rows if r.section == f"{dom} [{n}]" and r.status == "valid"}
+                  for n in refs}
+        common = set(ours).intersection(*theirs.values()) if theirs else set()
+        sums = {n: sum(t[k] for k in common) for n, t in theirs.items()}
+        mine = sum(ours[k] for k in common)
+        cov = " ".join(f"{n} {len(t)}" for n, t in theirs.items())
+        print(f"vs references {dom:34} coverage ours {len(ours)} {cov}; makespan sum on {len(common)} "
+              f"common: ours {mine:.1f} " + " ".join(f"{n} {v:.1f}" for n, v in sums.items()))
+        if any(len(ours) < len(t) for t in theirs.values()):
+            missed.append(Row(dom, "coverage vs references", "lower", 0, None, ">= each", False))
+        if sums and mine > min(sums.values()) + 1e-6:
+            missed.append(Row(dom, "makespan sum vs references", "longer", 0, None, "<= best", False))
+    return missed
+
+
 def bench_ipc(checker: Checker, rng, instances, limit: float, jobs: int = 1) -> list[Row]:
-    """Each instance planned by ``pddl-plan --first`` in a subprocess (``jobs`` at once)."""
+    """Each instance planned by ``pddl-plan`` (anytime, default patience) in a subprocess
+    (``jobs`` at once)."""
     from concurrent.futures import ThreadPoolExecutor
 
     todo = [(dom, i, PDDL_ROOT / dom / "domain.pddl", PDDL_ROOT / dom / "instances" / f"instance-{i}.pddl")
@@ -415,6 +501,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"VAL: {val} -t 0.001" if val else "VAL: not on PATH ('validate' / 'Validate'); "
           "plans are checked by planner.validate only")
     rows: list[Row] = []
+    refs: dict[str, str] = {}
+    ref_rows: list[Row] = []
     paper_row, paper_plan = bench_paper(checker, rng)
     if not args.only_ipc:
         rows.append(paper_row)
@@ -438,6 +526,14 @@ def main(argv: list[str] | None = None) -> int:
                 instances = [int(x) for x in spec.split(",")]
             limit = args.ipc_limit or (20.0 if args.quick else 60.0)
             rows += bench_ipc(checker, rng, instances, limit, args.jobs)
+            refs = reference_planners()
+            if refs:
+                print("reference planners: " + ", ".join(f"{n} {p}" for n, p in refs.items()))
+                ref_rows = bench_references(checker, rng, instances, limit, refs)
+            else:
+                print("reference planners: none on PATH (popf / popf3-clp, optic / optic-clp): "
+                      "no side-by-side comparison")
+                ref_rows = []
     print_table(rows)
     print()
     ratios = [r.ratio for r in rows if r.ratio is not None]
@@ -454,6 +550,8 @@ def main(argv: list[str] | None = None) -> int:
         if mine:
             solved = [r for r in mine if r.status == "valid"]
             print(f"coverage {dom:34} {len(solved):2d}/{len(mine)}")
+    if not args.no_ipc and PDDL_ROOT.exists() and refs:
+        rows += compare_references(rows + ref_rows, refs)
     planner_loc = count_lines([REPO / "planner" / f for f in PLANNER_FILES])
     print(f"planner lines of code (non-blank, non-comment; {', '.join(PLANNER_FILES)}): {planner_loc}")
     print(f"validator lines of code (planner/validate.py): {count_lines([REPO / 'planner' / 'validate.py'])}")
