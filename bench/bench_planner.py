@@ -10,7 +10,8 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   seeds 1-7), 30 s each, anytime with the generator's constructive witness as the
   first incumbent (``--from-scratch``: without it): the makespan <= the witness's
   on every one, on average <= 0.92 x; each row's note gives the witness, the ratio
-  and a cheap floor (the task actions in sequence, ``task_floor``); generated
+  and a cheap floor (the task actions in sequence, ``task_floor``; where no child
+  can ever help, also the repairs the drift forces, ``pleasure_floor``); generated
   unsolvable ones reported unsolvable;
 - IPC-2002 temporal domains, instances 1-20, 60 s each (``pddl-plan`` as users
   run it: anytime, default patience): every plan valid (coverage and makespans are
@@ -209,6 +210,20 @@ def task_floor(toys: int) -> float:
     return toys * (d["classify"] + d["pickup"] + d["tidy"] + d["move"]) + d["move"]
 
 
+def pleasure_floor(inst: gen.Instance) -> float | None:
+    """A tighter bound where no child can ever help (dominance only rises, and ``kid_give``
+    needs it <= 0.7): then every toy takes pickup at its own waypoint and tidy at a box
+    (two moves each), and before the last task action starts each child's pleasure must
+    have been lifted by the drift so far, at most 0.02 per social second. None otherwise."""
+    bound = 1 - gen.TASK_DURATIONS["kid_give"] * 0.005
+    if any(d <= bound for _, _, d in inst.children.values()):
+        return None
+    t = gen.TASK_DURATIONS
+    task = len(inst.toys) * (t["classify"] + t["pickup"] + t["tidy"] + 2 * t["move"])
+    drift = gen.TASK_PLEASURE_RATE * (task - t["tidy"])
+    return task + sum(max(0.0, drift - p) / gen.RATE["++"] for p, _, _ in inst.children.values())
+
+
 def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None,
                     seeded: bool = True) -> list[Row]:
     """Each problem: the anytime planner (witness as incumbent when ``seeded``) against the
@@ -244,7 +259,9 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
         goal = "<= witness"
         if witness.valid:
             ratio = p.makespan / witness.makespan
-            baseline += (f" ratio {ratio:.3f} floor {task_floor(toys):.0f} "
+            tight = pleasure_floor(gen.instance(toys, children, boxes, seed, unsolvable))
+            floor = f"{task_floor(toys):.0f}" if tight is None else f"{tight:.1f} (no child can help)"
+            baseline += (f" ratio {ratio:.3f} floor {floor} "
                          f"first {p.stats.get('first_plan_s', '-')} s by {p.stats.get('found_by')}")
             ok = ok and p.makespan <= witness.makespan + 1e-6
         row = Row("generated", name, "valid" if ok else "INVALID", s, p.makespan, goal,
