@@ -10,8 +10,8 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   seeds 1-7), 30 s each, anytime with the generator's constructive witness as the
   first incumbent (``--from-scratch``: without it): the makespan <= the witness's
   on every one, on average <= 0.92 x; each row's note gives the witness, the ratio
-  and a cheap floor (the task actions in sequence, ``task_floor``; where no child
-  can ever help, also the repairs the drift forces, ``pleasure_floor``); generated
+  and a cheap lower bound (the task actions in sequence and the repairs the
+  pleasure drift forces, ``pleasure_floor``); generated
   unsolvable ones reported unsolvable;
 - IPC-2002 temporal domains, instances 1-20, 60 s each (``pddl-plan`` as users
   run it: anytime, default patience): every plan valid (coverage and makespans are
@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import re
@@ -210,18 +211,32 @@ def task_floor(toys: int) -> float:
     return toys * (d["classify"] + d["pickup"] + d["tidy"] + d["move"]) + d["move"]
 
 
-def pleasure_floor(inst: gen.Instance) -> float | None:
-    """A tighter bound where no child can ever help (dominance only rises, and ``kid_give``
-    needs it <= 0.7): then every toy takes pickup at its own waypoint and tidy at a box
-    (two moves each), and before the last task action starts each child's pleasure must
-    have been lifted by the drift so far, at most 0.02 per social second. None otherwise."""
-    bound = 1 - gen.TASK_DURATIONS["kid_give"] * 0.005
-    if any(d <= bound for _, _, d in inst.children.values()):
-        return None
-    t = gen.TASK_DURATIONS
-    task = len(inst.toys) * (t["classify"] + t["pickup"] + t["tidy"] + 2 * t["move"])
-    drift = gen.TASK_PLEASURE_RATE * (task - t["tidy"])
-    return task + sum(max(0.0, drift - p) / gen.RATE["++"] for p, _, _ in inst.children.values())
+def pleasure_floor(inst: gen.Instance) -> float:
+    """A tighter lower bound: the task actions plus the repairs the pleasure drift forces.
+
+    Relaxations only: ``kid_give`` needs the helper's dominance <= 0.7 and dominance
+    only rises (by 0.3 per help), so child c helps at most k_c times; G = min(toys,
+    sum k_c) helps at best. A toy not handed over needs a move into its own waypoint
+    and one into a box's; every toy needs classify and tidy, each pickup or help 60 s.
+    Before the last task action (a tidy) starts, each child's pleasure must have been
+    lifted by the drift of the task time before it (helps do not drift), less 0.3 per
+    help of its own, at 0.02 per social second at best; helps go where they save most.
+    """
+    t, rate = gen.TASK_DURATIONS, gen.TASK_PLEASURE_RATE
+    gain = t["kid_give"] * 0.005
+    cap = 1 - gain
+    k = {c: (int((cap - d) / 0.3 + 1e-9) + 1 if d <= cap + 1e-9 else 0) for c, (_, _, d) in inst.children.items()}
+    toys = len(inst.toys)
+    helps = min(toys, sum(k.values()))
+    task = toys * (t["classify"] + t["pickup"] + t["tidy"] + t["move"]) + (toys - helps) * t["move"]
+    drift = rate * (task - helps * t["kid_give"] - t["tidy"])
+    need = {c: max(0.0, drift - p) for c, (p, _, _) in inst.children.items()}
+    left = helps
+    for c in sorted(need, key=lambda c: -need[c]):  # each help lifts its helper by ``gain``
+        use = min(k[c], left, int(math.ceil(need[c] / gain - 1e-9)))
+        need[c] = max(0.0, need[c] - gain * use)
+        left -= use
+    return task + sum(need.values()) / gen.RATE["++"]
 
 
 def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None,
@@ -259,9 +274,8 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
         goal = "<= witness"
         if witness.valid:
             ratio = p.makespan / witness.makespan
-            tight = pleasure_floor(gen.instance(toys, children, boxes, seed, unsolvable))
-            floor = f"{task_floor(toys):.0f}" if tight is None else f"{tight:.1f} (no child can help)"
-            baseline += (f" ratio {ratio:.3f} floor {floor} "
+            floor = max(task_floor(toys), pleasure_floor(gen.instance(toys, children, boxes, seed, unsolvable)))
+            baseline += (f" ratio {ratio:.3f} floor {floor:.1f} "
                          f"first {p.stats.get('first_plan_s', '-')} s by {p.stats.get('found_by')}")
             ok = ok and p.makespan <= witness.makespan + 1e-6
         row = Row("generated", name, "valid" if ok else "INVALID", s, p.makespan, goal,
