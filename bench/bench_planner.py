@@ -13,6 +13,8 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   and a cheap lower bound (the task actions in sequence and the repairs the
   pleasure drift forces, ``pleasure_floor``); generated
   unsolvable ones reported unsolvable;
+- the same with every social action at one fixed duration (25-30 s, by seed;
+  default 3-12 toys x 3 and 5 children): each solved within 30 s;
 - IPC-2002 temporal domains, instances 1-20, 60 s each (``pddl-plan`` as users
   run it: anytime, default patience): every plan valid (coverage and makespans are
   reported); when POPF or OPTIC is on PATH (``popf``/``popf3-clp``,
@@ -58,6 +60,7 @@ IPC_DOMAINS = ["driverlog-time-simple-automatic", "driverlog-time-automatic",
                "satellite-time-simple-automatic", "satellite-time-automatic",
                "zenotravel-time-simple-automatic", "zenotravel-time-automatic"]
 GENERATED = "3,6,9,12:3-5:1-2:1-7"  # toys : children : boxes : seeds
+FIXED = "3,6,9,12:3,5:1:1"  # the fixed-duration problems (social actions 25-30 s)
 PLANNER_FILES = ["pddl", "ground.py", "task.py", "state.py", "search", "plan.py", "cli.py", "errors.py"]
 
 
@@ -282,6 +285,35 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
                   ok and s <= limit + 1.0 and not unsolvable, note or baseline)
         row.ratio = ratio if witness.valid else None
         _add(rows, row)
+    return rows
+
+
+def bench_fixed(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None) -> list[Row]:
+    """Generated problems with every social action at one fixed duration (25-30 s by seed):
+    the ground POPF and OPTIC handle. Anytime from scratch (no witness applies)."""
+    rows = []
+    for toys, children, boxes, seed, _ in sizes:
+        social = 25 + seed % 6
+        dt, pt = gen.generate(toys, children, boxes, seed, social_duration=social)
+        name = f"t{toys} c{children} b{boxes} s{seed} social={social}"
+        dp, pp = tmp / f"fix_{toys}_{children}_{seed}_d.pddl", tmp / f"fix_{toys}_{children}_{seed}_p.pddl"
+        dp.write_text(dt)
+        pp.write_text(pt)
+        domain, problem = _load(dp, pp)
+        t0 = time.perf_counter()
+        try:
+            task = ground(domain, problem)
+            p = plan(task, time_limit=max(0.1, limit - (time.perf_counter() - t0)), anytime=True,
+                     patience=patience)
+        except NoPlanError as exc:
+            _add(rows, Row("fixed-duration", name, type(exc).__name__.lower(), time.perf_counter() - t0,
+                           None, f"<= {limit:g} s", False))
+            continue
+        s = time.perf_counter() - t0
+        ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+        _add(rows, Row("fixed-duration", name, "valid" if ok else "INVALID", s, p.makespan,
+                       f"<= {limit:g} s", ok and s <= limit + 1.0,
+                       note or f"first {p.stats.get('first_plan_s', '-')} s"))
     return rows
 
 
@@ -523,6 +555,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gen-limit", type=float, default=30.0, help="seconds per generated problem (default 30)")
     ap.add_argument("--patience", type=float, default=10.0,
                     help="stop a generated problem after this long without improvement (default 10; 0: never)")
+    ap.add_argument("--fixed", help=f"fixed-duration problems TOYS:CHILDREN:BOXES:SEEDS (default {FIXED})")
+    ap.add_argument("--no-fixed", action="store_true", help="skip the fixed-duration problems")
     ap.add_argument("--from-scratch", action="store_true",
                     help="generated problems without the witness as the first incumbent")
     args = ap.parse_args(argv)
@@ -544,6 +578,10 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             rows += bench_generated(checker, rng, sizes, args.gen_limit, Path(tmp),
                                     args.patience if args.patience > 0 else None, not args.from_scratch)
+            if not args.no_fixed:
+                rows += bench_fixed(checker, rng, generated_sizes(args.fixed or ("3,12:3,5:1:1" if args.quick
+                                                                                 else FIXED)),
+                                    args.gen_limit, Path(tmp), args.patience if args.patience > 0 else None)
         rows += bench_replan(checker, rng, paper_plan)
     if not args.no_ipc:
         if not PDDL_ROOT.exists():

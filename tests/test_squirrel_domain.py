@@ -179,3 +179,18 @@ def test_replanning_mid_execution_validates_as_a_whole(paper, fraction):
     result = validate(*paper, whole, observations=[(cut, ("arousal", "c1"), -0.3)])
     assert result.valid, f"{result.failure}\n{whole.to_ipc()}"
     assert result.values[("arousal", "c1")] >= -1e-4  # a task action started after the repair
+
+
+def test_fixed_social_duration_domain_is_solved_and_valid():
+    from planner.ground import ground
+    from planner.search import plan
+
+    dt, pt = gen.generate(3, 3, 1, 1, social_duration=25)
+    assert dt.count("(= ?duration 25)") == len(gen.SOCIAL)
+    assert "(<= ?duration 30)" not in dt
+    domain = parse_domain(dt, "d")
+    problem = parse_problem(pt, "p", domain)
+    p = plan(ground(domain, problem), time_limit=20.0)
+    social = [s for s in p.steps if s.args and s.args[0].startswith("c") and len(s.args) == 1]
+    assert all(s.duration == 25 for s in social)
+    assert validate(domain, problem, p.to_ipc()).valid

@@ -127,7 +127,7 @@ SOCIAL = (
 )
 
 
-def _social(a: Social) -> str:
+def _social(a: Social, duration: float | None = None) -> str:
     conds = "\n".join(f"\t\t{c}" for c in (*EMOTION[a.emotion], *a.bounds, *a.invariants))
     effs = []
     for fluent, sym in a.effects:
@@ -136,7 +136,7 @@ def _social(a: Social) -> str:
     return f"""
 (:durative-action {a.name}
 	:parameters (?c - child)
-	:duration (and (>= ?duration {SOCIAL_MIN}) (<= ?duration {SOCIAL_MAX}))
+	:duration {_social_duration(duration)}
 	:condition (and
 {conds}
 		(at start (not_busy))
@@ -149,8 +149,17 @@ def _social(a: Social) -> str:
 """
 
 
-def domain_text(n_children: int = 3) -> str:
-    """The domain for children c1..cN (N >= 1); N = 3 is the paper's."""
+def _social_duration(duration: float | None) -> str:
+    if duration is None:
+        return f"(and (>= ?duration {SOCIAL_MIN}) (<= ?duration {SOCIAL_MAX}))"
+    return f"(= ?duration {duration:g})"
+
+
+def domain_text(n_children: int = 3, social_duration: float | None = None) -> str:
+    """The domain for children c1..cN (N >= 1); N = 3 is the paper's.
+
+    ``social_duration``: every social action lasts exactly this long (the ground POPF
+    and OPTIC handle: no choice of duration), instead of 1-30 s."""
     if n_children < 1:
         raise ValueError("at least one child")
     kids = child_names(n_children)
@@ -179,7 +188,7 @@ def domain_text(n_children: int = 3) -> str:
 )
 """
     parts = [head, ";; ---- social strategies (Table 2, non-zero cells), on one child ----"]
-    parts += [_social(a) for a in SOCIAL]
+    parts += [_social(a, social_duration) for a in SOCIAL]
     parts.append(";; ---- task actions: they lower every child's pleasure ----")
     parts.append(_task(
         "move", "?v - robot ?from ?to - waypoint",
@@ -273,12 +282,12 @@ def random_child(rng: random.Random) -> tuple[float, float, float]:
 
 
 def generate(toys: int, children: int, boxes: int = 1, seed: int = 0,
-             unsolvable: bool = False) -> tuple[str, str]:
+             unsolvable: bool = False, social_duration: float | None = None) -> tuple[str, str]:
     """(domain text, problem text) of a random instance; solvable unless ``unsolvable``."""
     inst = instance(toys, children, boxes, seed, unsolvable)
     tag = "u" if unsolvable else "s"
     name = f"squirrel_t{toys}_c{children}_b{boxes}_s{seed}_{tag}"
-    return domain_text(children), problem_text(name, inst.toys, inst.boxes, inst.goal,
+    return domain_text(children, social_duration), problem_text(name, inst.toys, inst.boxes, inst.goal,
                                                inst.children, inst.box_places)
 
 
@@ -367,15 +376,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--unsolvable", action="store_true", help="a goal box that stands nowhere")
     ap.add_argument("--paper", action="store_true", help="write the paper's domain and problem")
+    ap.add_argument("--social-duration", type=float, metavar="S",
+                    help="every social action lasts exactly S seconds (e.g. 25-30; no witness then)")
     ap.add_argument("--witness", action="store_true",
                     help="also write witness.plan, the constructive plan (README)")
     args = ap.parse_args(argv)
+    if args.witness and args.social_duration is not None:
+        ap.error("--witness repairs with free durations; it has no plan for --social-duration")
     if args.paper:
         domain, problem = domain_text(3), paper_problem_text()
         toys = ["toy1", "toy2", "toy3"]
         inst = Instance(toys, ["box1"], dict.fromkeys(toys, "box1"), PAPER_CHILDREN, {"box1": "box1_wp"})
     else:
-        domain, problem = generate(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
+        domain, problem = generate(args.toys, args.children, args.boxes, args.seed, args.unsolvable,
+                                   args.social_duration)
         inst = instance(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "domain.pddl").write_text(domain, encoding="utf-8")
