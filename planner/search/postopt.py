@@ -498,6 +498,39 @@ class Polisher:
                 yield b, db
 
 
+    def kick(self, seq: list[Happening], rng):
+        """A random valid neighbour of ``seq``, not necessarily shorter (iterated local search):
+        one action replaced by another with the same role (slower ones too), or a free
+        duration set anywhere in its range; later steps repaired as in ``eliminate``."""
+        draft = self.draft(seq)
+        if not draft.occs:
+            return None
+        pos, states, _ = self._trace(draft)
+        for _ in range(8):
+            o = rng.randrange(len(draft.occs))
+            a, dur = draft.occs[o]
+            at = pos.get((o, "start"), pos.get((o, "inst")))
+            if at is None:
+                continue
+            atoms, values = states[at]
+            options = list(self._alternatives(a, dur, atoms, values, slower=True))
+            if self.flexible[a]:
+                lo, hi = self.task.duration_bounds(self.task.actions[a], values)
+                if hi < float("inf"):
+                    options.append((a, ceil_ms(rng.uniform(max(lo, 0.001), hi))))
+            if not options:
+                continue
+            d = draft.copy()
+            d.occs[o] = list(rng.choice(options))
+            got = self.evaluate(d)
+            if got is None:
+                d = self._justify(d, set())
+                got = None if d is None else self.evaluate(d)
+            if got is not None:
+                return got
+        return None
+
+
 def _direction(op: str) -> str | None:
     return "+" if op == "increase" else "-" if op == "decrease" else None
 

@@ -18,6 +18,7 @@ import dataclasses
 import heapq
 import itertools
 import math
+import random
 import time as _time
 
 from ..plan import Plan, Step
@@ -510,7 +511,10 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     if anytime and goal is not None:  # bounded greedy restarts: each must end earlier (in search time)
         bound = goal.time
         while _time.monotonic() < deadline and patient():
-            until = deadline if patience is None else min(deadline, last_gain[0] + patience)
+            # half the patience for the search, the rest for the local search's kicks below
+            until = deadline if patience is None else min(deadline, last_gain[0] + patience / 2)
+            if _time.monotonic() >= until:
+                break
             goal, exhausted = searcher.eager(root, until, bound=bound - EPSILON)
             if goal is None:
                 break
@@ -519,6 +523,16 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
             offer(makespan, seq, "search")
             improve(seq)
         stats["optimal_in_search_space"] = bool(goal is None and exhausted)
+        if polish and not stats["optimal_in_search_space"]:
+            # iterated local search: a random neighbour of the best plan, post-optimised
+            rng, kicks = random.Random(0), 0
+            while _time.monotonic() < deadline and patient():
+                got = polisher.kick(best[2], rng)
+                kicks += 1
+                if got is not None:
+                    polisher.improve(got[1], deadline, patience=patience,
+                                     on_better=lambda g: offer(g[0], g[1], "postopt"))
+            stats["kicks"] = kicks
     result = best[1]
     result.stats = {**stats, **result.stats, "rounds": rounds}
     result.stats.update(makespan=round(best[0], 6), expanded=searcher.expanded,
