@@ -193,7 +193,7 @@ PAPER_MAKESPAN = 536.016  # the planner's makespan on the paper's problem before
 
 
 def bench_paper_anytime(checker: Checker, rng) -> Row:
-    """The paper's problem as ``pddl-plan`` solves it by default (anytime, 5 s patience)."""
+    """The paper's problem as ``pddl-plan`` solves it by default (anytime, default patience)."""
     from planner.cli import PATIENCE
 
     dp, pp = SQUIRREL / "domain.pddl", SQUIRREL / "problem.pddl"

@@ -4,7 +4,7 @@ The best plan found goes to stdout in IPC format (or as one JSON object with
 ``--json``); statistics and each improvement (makespan, seconds) go to stderr as
 they are found. The search is anytime: it stops at ``--time-limit``, once it has
 proved the incumbent optimal for its own search space, or after ``--patience``
-seconds without an improvement (default 5); ``--first`` stops at the first plan.
+seconds without an improvement (default 3); ``--first`` stops at the first plan.
 ``--out PREFIX`` writes every improved plan as PREFIX.1, PREFIX.2, ... (the IPC
 anytime convention); ``--seed-plan FILE`` starts from a known valid plan. Exit codes:
 0 a plan was printed; 1 proved unsolvable (the search space is exhausted);
@@ -25,7 +25,7 @@ from .pddl import load
 from .plan import parse_ipc
 from .search import NoPlanError, Unsolvable, plan
 
-PATIENCE = 5.0  # seconds without an improvement after which the anytime search stops
+PATIENCE = 3.0  # seconds without an improvement after which the anytime search stops
 
 EXIT_PLAN, EXIT_UNSOLVABLE, EXIT_TIMEOUT = 0, 1, 3
 
