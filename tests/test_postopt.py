@@ -133,3 +133,29 @@ def test_paper_problem_anytime_is_no_worse_than_before():
     p = plan(ground(domain, problem), time_limit=20.0, anytime=True, patience=2.0)
     result = validate(domain, problem, p.to_ipc())
     assert result.valid and result.makespan <= 536.016 + 1e-6
+
+
+def test_mid_execution_anytime_plan_is_valid_with_the_running_action():
+    # cut the paper's plan with an action running; the polished rest, after the executed
+    # prefix, is one valid plan, starts no earlier than the cut and repeats nothing running
+    from pathlib import Path
+
+    from planner.pddl import load
+    from planner.plan import Plan
+    from planner.state import State
+
+    here = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+    domain, problem = load(str(here / "domain.pddl"), str(here / "problem.pddl"))
+    task = ground(domain, problem)
+    first = plan(task, time_limit=5.0)
+    cut = first.makespan * 0.3
+    started = [s for s in sorted(first.steps, key=lambda s: s.time) if s.time <= cut]
+    state = State.initial(task)
+    for s in started:
+        state = state.advance(task, s.time).start(task, s.name, s.args, s.duration, s.time)
+    state = state.advance(task, cut)
+    assert state.running
+    rest = plan(task, state=state, time_limit=10.0, anytime=True, patience=1.0)
+    assert all(s.time >= cut - 1e-9 for s in rest.steps)
+    result = validate(domain, problem, Plan(started + list(rest.steps)).to_ipc())
+    assert result.valid and result.makespan <= first.makespan + 1e-6
