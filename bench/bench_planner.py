@@ -166,6 +166,7 @@ class Row:
     ok: bool
     note: str = ""
     ratio: float | None = None  # planner / witness makespan (generated problems)
+    bound: float | None = None  # lower bound / witness makespan
 
 
 def _load(domain_path: Path, problem_path: Path):
@@ -284,6 +285,7 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
         row = Row("generated", name, "valid" if ok else "INVALID", s, p.makespan, goal,
                   ok and s <= limit + 1.0 and not unsolvable, note or baseline)
         row.ratio = ratio if witness.valid else None
+        row.bound = floor / witness.makespan if witness.valid else None
         _add(rows, row)
     return rows
 
@@ -611,6 +613,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"generated: planner/witness makespan mean {mean:.3f} over {len(ratios)} problems "
               f"(goal <= 0.92), max {max(ratios):.3f} (goal <= 1)"
               + ("" if not args.from_scratch else "; planner from scratch"))
+        bounds = [r.bound for r in rows if r.bound is not None]
+        print(f"generated: lower bound/witness mean {sum(bounds) / len(bounds):.3f} (no plans can average "
+              f"below it on these problems)")
         if mean > 0.92:
             rows.append(Row("generated", "mean ratio to witness", f"{mean:.3f}", 0, None, "<= 0.92", False))
     ipc = [r for r in rows if r.section in IPC_DOMAINS]
