@@ -30,7 +30,7 @@ import time as _time
 
 from ..task import TOLERANCE, Task, apply, evaluate, fluents_of, uses_duration
 from .heuristic import linear_in
-from .schedule import Happening, ceil_ms, check, compress
+from .schedule import Happening, ceil_ms, check, compress, til_snap
 
 GAIN = 1e-6  # the least makespan reduction that counts
 
@@ -60,8 +60,9 @@ class Draft:
 class Polisher:
     """Post-optimises plans of one task from one state (see module doc)."""
 
-    def __init__(self, task: Task, atoms, values, running=(), now: float = 0.0):
+    def __init__(self, task: Task, atoms, values, running=(), now: float = 0.0, til_from: int = 0):
         self.task, self.atoms, self.values, self.now = task, atoms, values, now
+        self.til_from = til_from  # timed literals before this one have happened
         self.running = list(running)  # (end, action, duration)
         self.fixed: list[Happening] = []  # ends of the running actions, in sequence order
         self.net_adds, self.sig = [], []
@@ -89,10 +90,10 @@ class Polisher:
         order: list = []
         open_: dict = {}
         fixed_k = 0
-        self.fixed = [h for h in seq if h.fixed]
+        self.fixed = [h for h in seq if h.fixed]  # ends of running actions, timed literals
         for h in seq:
             if h.fixed:
-                order.append((-1 - fixed_k, "end"))
+                order.append((-1 - fixed_k, h.kind))
                 fixed_k += 1
             elif h.kind == "end":
                 order.append((open_[h.action].pop(0), "end"))
@@ -117,9 +118,10 @@ class Polisher:
         """(makespan, timed happenings) or None when the draft is not a valid plan."""
         self.checks += 1
         seq = compress(self.task, self.happenings(d), self.now)
-        if check(self.task, seq, self.atoms, self.values, self.running) is not None:
+        if check(self.task, seq, self.atoms, self.values, self.running, self.til_from) is not None:
             return None
-        return max([h.time + (h.duration if h.kind == "start" else 0.0) for h in seq] + [self.now]), seq
+        return max([h.time + (h.duration if h.kind == "start" else 0.0) for h in seq if h.kind != "til"]
+                   + [self.now]), seq
 
     # ----------------------------------------------------------------- moves
     def improve(self, seq: list[Happening], deadline: float, on_better=None, patience: float | None = None):
@@ -184,9 +186,12 @@ class Polisher:
             h = seq[i]
             o, kind = d.order[i]
             pos[(o, kind)] = r
+            states.append((atoms, values))
+            if h.kind == "til":
+                atoms, values = apply(til_snap(task, h.action).effect, atoms, values)
+                continue
             act = task.actions[h.action]
             snap = act.end if h.kind == "end" else act.start
-            states.append((atoms, values))
             for c in snap.condition.num:
                 cps.append(_checkpoint(c, values, h.duration, r, 0))
             atoms, values = apply(snap.effect, atoms, values, h.duration)
@@ -317,6 +322,9 @@ class Polisher:
         dropped = set(dropped)
         for o, kind in d.order:
             if o in dropped:
+                continue
+            if o < 0 and self.fixed[-1 - o].kind == "til":
+                atoms, values = apply(til_snap(task, self.fixed[-1 - o].action).effect, atoms, values)
                 continue
             if o < 0:
                 act, dur = task.actions[self.fixed[-1 - o].action], self.fixed[-1 - o].duration
