@@ -20,7 +20,7 @@ import sys
 import time
 
 from . import __version__
-from .errors import EXIT_INTERRUPTED, guard
+from .errors import EXIT_INTERRUPTED, guard, read_source
 from .ground import ground
 from .pddl import load
 from .plan import parse_ipc
@@ -63,8 +63,7 @@ def plan_main(argv: list[str] | None = None) -> int:
     domain, problem = load(args.domain, args.problem)
     seed = None
     if args.seed_plan:
-        with open(args.seed_plan, encoding="utf-8") as f:
-            seed = parse_ipc(f.read(), args.seed_plan)
+        seed = parse_ipc(read_source(args.seed_plan), args.seed_plan)
     task = ground(domain, problem)
     print(f";; grounded {len(task.actions)} actions, {len(task.atoms)} atoms, {len(task.fluents)} fluents "
           f"in {time.monotonic() - t0:.2f} s", file=sys.stderr)
@@ -91,6 +90,9 @@ def plan_main(argv: list[str] | None = None) -> int:
             _emit(best[-1], args.json)
         print("pddl-plan: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    if str(result.stats.get("incumbent", "")).startswith("rejected"):
+        print(f"pddl-plan: {args.seed_plan}: seed plan ignored, "
+              f"{result.stats['incumbent'][len('rejected: '):]}", file=sys.stderr)
     print(";; " + " ".join(f"{k}={v}" for k, v in result.stats.items()), file=sys.stderr)
     _emit(result, args.json)
     return EXIT_PLAN

@@ -114,3 +114,20 @@ def test_cli_first_stops_at_the_first_plan(tmp_path, capsys):
     rc = plan_main([str(here / "domain.pddl"), str(here / "problem.pddl"), "--first", "--out", str(prefix)])
     assert rc == EXIT_PLAN
     assert [p.name for p in tmp_path.iterdir()] == ["plan.1"]
+
+
+def test_cli_seed_plan_bad_input_and_an_invalid_seed(tmp_path, capsys):
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent.parent / "planner" / "domains" / "squirrel_emotion"
+    d, p = str(here / "domain.pddl"), str(here / "problem.pddl")
+    binary = tmp_path / "bin.plan"
+    binary.write_bytes(b"\xf6\x00 not a plan")
+    assert plan_main([d, p, "--first", "--seed-plan", str(binary)]) == EXIT_INPUT_ERROR
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bin.plan:1:1: not UTF-8" in err[0]
+    wrong = tmp_path / "wrong.plan"
+    wrong.write_text("0.000: (tidy kenny toy1 box1 box1_wp) [30.000]\n")  # nothing held yet
+    assert plan_main([d, p, "--first", "--seed-plan", str(wrong)]) == EXIT_PLAN
+    out, err = capsys.readouterr()
+    assert "wrong.plan: seed plan ignored" in err and parse_ipc(out).makespan > 0
