@@ -153,7 +153,13 @@ def _signed(sym: str) -> float:
     return RATE[sym] if "+" in sym else -RATE[sym]
 
 
-def _social(a: Social, continuous: bool = False) -> str:
+def _social_duration(duration: float | None) -> str:
+    if duration is None:
+        return f"(and (>= ?duration {SOCIAL_MIN}) (<= ?duration {SOCIAL_MAX}))"
+    return f"(= ?duration {duration:g})"
+
+
+def _social(a: Social, continuous: bool = False, duration: float | None = None) -> str:
     conds = "\n".join(f"\t\t{c}" for c in (*EMOTION[a.emotion], *a.bounds, *a.invariants))
     effs = []
     if continuous:
@@ -175,7 +181,7 @@ def _social(a: Social, continuous: bool = False) -> str:
     return f"""
 (:durative-action {a.name}
 	:parameters (?c - child)
-	:duration (and (>= ?duration {SOCIAL_MIN}) (<= ?duration {SOCIAL_MAX}))
+	:duration {_social_duration(duration)}
 	:condition (and
 {conds}
 		(at start (not_busy))
@@ -188,10 +194,12 @@ def _social(a: Social, continuous: bool = False) -> str:
 """
 
 
-def domain_text(n_children: int = 3, continuous: bool = False) -> str:
+def domain_text(n_children: int = 3, continuous: bool = False, social_duration: float | None = None) -> str:
     """The domain for children c1..cN (N >= 1); N = 3 is the paper's.
 
     ``continuous``: the variant with continuous PAD dynamics and a session end.
+    ``social_duration``: every social action lasts exactly this long (the ground POPF
+    and OPTIC handle: no choice of duration), instead of 1-30 s.
     """
     if n_children < 1:
         raise ValueError("at least one child")
@@ -227,7 +235,7 @@ def domain_text(n_children: int = 3, continuous: bool = False) -> str:
 )
 """
     parts = [head, ";; ---- social strategies (Table 2, non-zero cells), on one child ----"]
-    parts += [_social(a, c) for a in SOCIAL]
+    parts += [_social(a, c, social_duration) for a in SOCIAL]
     parts.append(";; ---- task actions: they lower every child's pleasure ----")
     parts.append(_task(
         "move", "?v - robot ?from ?to - waypoint",
@@ -339,7 +347,7 @@ def random_child(rng: random.Random) -> tuple[float, float, float]:
 
 def generate(toys: int, children: int, boxes: int = 1, seed: int = 0,
              unsolvable: bool = False, continuous: bool = False, session: float | None = None,
-             at_least: int | None = None) -> tuple[str, str]:
+             at_least: int | None = None, social_duration: float | None = None) -> tuple[str, str]:
     """(domain text, problem text) of a random instance; solvable unless ``unsolvable``.
 
     ``continuous``: the variant with continuous PAD dynamics, a session that ends at
@@ -350,7 +358,7 @@ def generate(toys: int, children: int, boxes: int = 1, seed: int = 0,
     tag = ("u" if unsolvable else "s") + ("_cont" if continuous else "")
     name = f"squirrel_t{toys}_c{children}_b{boxes}_s{seed}_{tag}"
     end = (session if session is not None else SESSION_PER_TOY * toys) if continuous else None
-    return domain_text(children, continuous), problem_text(name, inst.toys, inst.boxes, inst.goal,
+    return domain_text(children, continuous, social_duration), problem_text(name, inst.toys, inst.boxes, inst.goal,
                                                            inst.children, inst.box_places,
                                                            session_end=end, at_least=at_least)
 
@@ -403,9 +411,11 @@ def witness_plan(inst: Instance) -> str:
                 continue
             need = 0.01 - p  # lift pleasure to 0.01, above VAL's slack
             if d >= HIGH:
-                name = "improve-distress" if a >= HIGH else "improve-sadness"
+                # a float a hair below 0.5 is exactly 0.5: distress (>= 0.5), not sadness (< 0.5)
+                distress = a >= HIGH - 1e-9
+                name = "improve-distress" if distress else "improve-sadness"
                 dur = max(SOCIAL_MIN, math.ceil(need / RATE["++"]))
-                pad[c] = [p + RATE["++"] * dur, a - (RATE["--"] * dur if a >= HIGH else 0), d]
+                pad[c] = [p + RATE["++"] * dur, a - (RATE["--"] * dur if distress else 0), d]
             else:
                 name, dur = "improve-boredom", max(SOCIAL_MIN, math.ceil(need / RATE["+"]))
                 pad[c] = [p + 0.01 * dur, a + 0.01 * dur, d + 0.01 * dur]
@@ -438,6 +448,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--unsolvable", action="store_true", help="a goal box that stands nowhere")
     ap.add_argument("--paper", action="store_true", help="write the paper's domain and problem")
+    ap.add_argument("--social-duration", type=float, metavar="S",
+                    help="every social action lasts exactly S seconds (e.g. 25-30; no witness then)")
     ap.add_argument("--witness", action="store_true",
                     help="also write witness.plan, the constructive plan (README)")
     ap.add_argument("--continuous", action="store_true",
@@ -448,6 +460,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if (args.session is not None or args.sort is not None) and not args.continuous:
         ap.error("--session and --sort need --continuous")
+    if args.witness and args.social_duration is not None:
+        ap.error("--witness repairs with free durations; it has no plan for --social-duration")
     if args.continuous and (args.paper or args.witness):
         ap.error("--continuous has no paper problem and no witness plan")
     if args.paper:
@@ -456,7 +470,8 @@ def main(argv: list[str] | None = None) -> int:
         inst = Instance(toys, ["box1"], dict.fromkeys(toys, "box1"), PAPER_CHILDREN, {"box1": "box1_wp"})
     else:
         domain, problem = generate(args.toys, args.children, args.boxes, args.seed, args.unsolvable,
-                                   args.continuous, args.session, args.sort)
+                                   args.continuous, args.session, args.sort,
+                                   social_duration=args.social_duration)
         inst = instance(args.toys, args.children, args.boxes, args.seed, args.unsolvable)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "domain.pddl").write_text(domain, encoding="utf-8")
