@@ -215,3 +215,18 @@ def test_continuous_variant_is_planned_before_the_session_ends_and_not_after():
     # a smaller goal: the planner chooses which toys to sort (here 1 of 3)
     text, one = gen.generate(3, 3, 1, seed=1, continuous=True, at_least=1)
     assert "(:goal (>= (sorted) 1))" in one
+
+
+def test_fixed_social_duration_domain_is_solved_and_valid():
+    from planner.ground import ground
+    from planner.search import plan
+
+    dt, pt = gen.generate(3, 3, 1, 1, social_duration=25)
+    assert dt.count("(= ?duration 25)") == len(gen.SOCIAL)
+    assert "(<= ?duration 30)" not in dt
+    domain = parse_domain(dt, "d")
+    problem = parse_problem(pt, "p", domain)
+    p = plan(ground(domain, problem), time_limit=20.0)
+    social = [s for s in p.steps if s.args and s.args[0].startswith("c") and len(s.args) == 1]
+    assert all(s.duration == 25 for s in social)
+    assert validate(domain, problem, p.to_ipc()).valid
