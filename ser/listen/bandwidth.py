@@ -15,11 +15,13 @@ under ``NARROW_DB`` (-40 dB) of the whole.  Full-band speech keeps -15 to
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from ser import audio
+from ser.errors import InputError
 
 SCAN_SECONDS = 30.0
 NARROW_DB = -40.0
@@ -63,16 +65,25 @@ def detect(y: np.ndarray, sr: int = audio.SR) -> Band:
 
 
 def scan_file(path: str | os.PathLike) -> Band:
-    """The file's band, from its sample rate or its first ``SCAN_SECONDS``."""
+    """The file's band, from its sample rate or its first ``SCAN_SECONDS``.
+
+    A look ahead, not the reading: its warnings are left to the pass that reads the
+    file, and a file that turns bad part-way is judged on what came before (the
+    reading pass reports the fault, after what it could use)."""
     info = audio.info(path)
     if info.samplerate <= 8000:
         return Band(True, f"recorded at {info.samplerate} Hz")
     blocks, got = [], 0
-    for block in audio.iter_blocks(path, block_seconds=10.0):
-        blocks.append(block)
-        got += len(block)
-        if got >= SCAN_SECONDS * audio.SR:
-            break
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            for block in audio.iter_blocks(path, block_seconds=10.0):
+                blocks.append(block)
+                got += len(block)
+                if got >= SCAN_SECONDS * audio.SR:
+                    break
+        except InputError:
+            pass
     return detect(np.concatenate(blocks) if blocks else np.zeros(0, np.float32))
 
 
