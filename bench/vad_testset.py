@@ -192,17 +192,21 @@ def fan(n: int, rng: np.random.Generator) -> np.ndarray:
     return (x / x.std()).astype(np.float32)
 
 
-def band_limit(y: np.ndarray, kind: str) -> np.ndarray:
+def band_limit(y: np.ndarray, kind: str, rng: np.random.Generator | None = None
+               ) -> np.ndarray:
     """``"8k"``: through an 8 kHz recorder (resampled down and back up);
-    ``"telephone"``: 300-3400 Hz, as a phone line or a cheap microphone passes it."""
+    ``"telephone"``: 300-3400 Hz, as a phone line or a cheap microphone passes it;
+    ``"lowpass"``: nothing above a cutoff drawn in 3.3-4 kHz (``rng``), as recorders
+    with other anti-alias filters leave it."""
     if kind == "8k":
         return audio.resample(audio.resample(y, audio.SR, 8000), 8000, audio.SR)[:len(y)]
-    if kind == "telephone":
+    if kind in ("telephone", "lowpass"):
+        lo, hi = (300.0, 3400.0) if kind == "telephone" else (0.0, rng.uniform(3300, 4000))
         spec = np.fft.rfft(y.astype(np.float64))
         f = np.fft.rfftfreq(len(y), 1 / audio.SR)
-        spec[(f < 300) | (f > 3400)] = 0
+        spec[(f < lo) | (f > hi)] = 0
         return np.fft.irfft(spec, n=len(y)).astype(np.float32)
-    raise ValueError(f"band limit {kind!r}: expected 8k or telephone")
+    raise ValueError(f"band limit {kind!r}: expected 8k, telephone or lowpass")
 
 
 def mix(session: Session, noise: np.ndarray, snr_db: float) -> np.ndarray:

@@ -62,7 +62,7 @@ def training_frames(cfg: dict, root: Path, rng: np.random.Generator):
             y = vt.mix(sess, z, rng.uniform(*cfg["snr_db"]))
         y = (y * 10 ** (rng.uniform(*cfg["gain_db"]) / 20)).astype(np.float32)
         if cfg.get("band"):  # the narrow-band model: every session band-limited
-            y = vt.band_limit(y, ("8k", "telephone")[i % 2])
+            y = vt.band_limit(y, ("8k", "telephone", "lowpass")[i % 3], rng)
         f = vad.features(y)
         feats.append(f)
         labels.append(sess.labels[:len(f)])
@@ -94,7 +94,7 @@ def dev_sets(cfg: dict, root: Path, rng: np.random.Generator):
     for j, (kind, snr) in enumerate(cfg["dev_conditions"]):
         y = sess.y if kind == "none" else vt.mix(sess, make_noise(kind, len(sess.y), rng, bab), snr)
         if cfg.get("band"):
-            y = vt.band_limit(y, ("8k", "telephone")[j % 2])
+            y = vt.band_limit(y, ("8k", "telephone", "lowpass")[j % 3], rng)
         out.append((f"{kind} {snr}", y, sess.labels))
     return out
 
@@ -149,8 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(vad.DEFAULT_MODEL))
     ap.add_argument("--sessions", type=int, help="override the number of sessions")
     ap.add_argument("--band", choices=["narrow"],
-                    help="fit the narrow-band model: every session through an 8 kHz recorder "
-                         "or a 300-3400 Hz telephone band (ser/assets/vad_gmm_narrow.npz)")
+                    help="fit the narrow-band model: every session through an 8 kHz recorder, "
+                         "a 300-3400 Hz telephone band or a 3.3-4 kHz low-pass "
+                         "(ser/assets/vad_gmm_narrow.npz)")
     ap.add_argument("--reuse-main", metavar="NPZ",
                     help="take the GMM pair from an earlier run with this config (the data "
                          "are regenerated identically) and only re-tune the decision")

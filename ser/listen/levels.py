@@ -56,10 +56,14 @@ _CLIP = 60.0
 
 def frame_energy(y: np.ndarray) -> np.ndarray:
     """Mean square per 20 ms frame (the VAD's framing; the last frame zero-padded)."""
-    n = -(-len(y) // FRAME)
-    pad = np.zeros(n * FRAME, np.float64)
-    pad[:len(y)] = y
-    return (pad.reshape(n, FRAME) ** 2).mean(axis=1)
+    y = np.asarray(y, np.float32)
+    n = len(y) // FRAME
+    x = y[:n * FRAME].reshape(n, FRAME)
+    e = np.einsum("ij,ij->i", x, x).astype(np.float64)  # no float64 copy of the signal
+    if len(y) > n * FRAME:
+        rest = y[n * FRAME:].astype(np.float64)
+        e = np.append(e, rest @ rest)
+    return e / FRAME
 
 
 def _window_db(e: np.ndarray, half: int, n: int) -> np.ndarray:
