@@ -117,14 +117,29 @@ def test_unreachable_goal_is_unsolvable():
         plan(_task(problem=PROBLEM.replace("(toy_at t1 w1)", "")), time_limit=5)
 
 
+WATCH = """(define (domain watch) (:requirements :durative-actions)
+ (:predicates (at ?w) (watched))
+ (:durative-action look :parameters (?w) :duration (= ?duration 5)
+  :condition (over all (at ?w)) :effect (at end (watched)))
+ (:durative-action go :parameters (?from ?to) :duration (= ?duration 5)
+  :condition (at start (at ?from)) :effect (and (at start (not (at ?from))) (at end (at ?to)))))"""
+WATCH_PROBLEM = """(define (problem p) (:domain watch) (:objects w1 w2) (:init (at w1))
+ (:goal (and (watched) (at w2))))"""
+
+
 def test_invariant_forbids_overlap():
-    # pickup needs (robot_at ?r ?w) over all: a move must not start while it runs
-    task = _task()
-    p = plan(task, time_limit=10)
-    steps = sorted(p.steps, key=lambda s: s.time)
-    for a, b in zip(steps, steps[1:]):
-        if a.name == "pickup":
-            assert b.time >= a.time + a.duration
+    # nothing but look's over-all (at w1) keeps go from starting at once: without the
+    # invariant the two would overlap (makespan 5.001) and the validator rejects that plan
+    from planner.validate import validate
+
+    d = parse_domain(WATCH, "watch.pddl")
+    pr = parse_problem(WATCH_PROBLEM, "p.pddl", d)
+    p = plan(ground(d, pr), time_limit=10)
+    look, go = sorted(p.steps, key=lambda s: s.name != "look")
+    assert (look.name, look.args, go.name, go.args) == ("look", ("w1",), "go", ("w1", "w2"))
+    assert go.time >= look.time + look.duration + 0.001 - 1e-9
+    assert p.makespan == pytest.approx(10.001)
+    assert validate(d, pr, p).valid
 
 
 def test_check_rejects_broken_plans():
@@ -159,6 +174,48 @@ def test_ipc_small_instances_give_valid_plans(pddl_bench_root, folder):
         p = plan(task, time_limit=20)
         assert _valid(task, p) is None, (folder, i)
         assert p.makespan > 0
+
+
+LOCK = """(define (domain lock) (:requirements :durative-actions)
+ (:predicates (done ?x) (free))
+ (:durative-action solo :parameters (?x) :duration (= ?duration 3)
+  :condition (and (at start (free)) (at start (not (done ?x))))
+  :effect (and (at start (not (free))) (at end (free)) (at end (done ?x))))
+ (:durative-action team :parameters (?x) :duration (= ?duration 4)
+  :condition (at start (not (done ?x))) :effect (at end (done ?x))))"""
+LOCK_PROBLEM = """(define (problem p) (:domain lock) (:objects a b) (:init (free))
+ (:goal (and (done a) (done b))))"""
+
+
+def _sequential_first_plan(monkeypatch, task):
+    """Make the first search return a known-bad plan: solo a, then solo b (makespan 6.001)."""
+    from planner.search import search as S
+
+    def bad_first(self, root, deadline, max_plateau=3000):
+        node = root
+        for x in ("a", "b"):
+            node = self.apply(node, ("start", task.action_index[("solo", (x,))].index, 3.0))
+            node = self.apply(node, ("end",))
+        assert self.is_goal(node)
+        return node
+
+    monkeypatch.setattr(S.Searcher, "ehc", bad_first)
+
+
+def test_anytime_improves_a_known_bad_first_plan(monkeypatch):
+    d = parse_domain(LOCK, "lock.pddl")
+    task = ground(d, parse_problem(LOCK_PROBLEM, "p.pddl", d))
+    _sequential_first_plan(monkeypatch, task)
+    assert plan(task, 5).makespan == pytest.approx(6.001)  # the first plan, kept as it is
+    seen = []
+    best = plan(task, time_limit=5, anytime=True, on_plan=seen.append)
+    # the lock serialises two solos; a solo beside a team (or two teams) ends at 4
+    assert seen[0].makespan == pytest.approx(6.001) and len(seen) >= 2
+    assert best.makespan == pytest.approx(4.0) and best is seen[-1]
+    assert [p.makespan for p in seen] == sorted((p.makespan for p in seen), reverse=True)
+    assert best.stats["improved_at_s"] >= best.stats["first_plan_s"]
+    assert best.stats["rounds"] >= 2
+    assert _valid(task, best) is None
 
 
 def test_anytime_never_worse_than_first():

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.pddl import parse_domain, parse_problem
 from planner.validate import Result, main, read_plan, validate
@@ -39,11 +42,16 @@ ZENO_PLAN = """\
 """
 
 
-@pytest.fixture(scope="module")
-def paper():
+@functools.lru_cache(maxsize=1)
+def _paper():
     domain = parse_domain((SQUIRREL / "domain.pddl").read_text(), "domain.pddl")
     problem = parse_problem((SQUIRREL / "problem.pddl").read_text(), "problem.pddl", domain)
     return domain, problem
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return _paper()
 
 
 def _ipc(root: Path, name: str, instance: int):
@@ -276,3 +284,75 @@ def test_planner_plans_for_ipc_instances_validate(pddl_bench_root, name):
     # and the plan with its steps compressed onto one instant is rejected
     squashed = type(found)([type(s)(0.0, s.name, s.args, s.duration) for s in found.steps])
     assert len(found.steps) < 2 or not validate(domain, problem, squashed).valid
+
+
+WRITES = """(define (domain writes) (:requirements :fluents)
+(:predicates (lit) (seen ?x))
+(:functions (level))
+(:action on :parameters (?x) :precondition (seen ?x) :effect (lit))
+(:action off :parameters (?x) :precondition (seen ?x) :effect (not (lit)))
+(:action add :parameters (?x) :precondition (seen ?x) :effect (increase (level) 1))
+(:action put :parameters (?x) :precondition (seen ?x) :effect (assign (level) 5)))
+"""
+
+
+def _writes():
+    domain = parse_domain(WRITES, "writes.pddl")
+    problem = parse_problem("""(define (problem p) (:domain writes) (:objects a b)
+      (:init (seen a) (seen b) (= (level) 0)) (:goal (seen a)))""", "p.pddl", domain)
+    return domain, problem
+
+
+@pytest.mark.parametrize("first, second, kind, level", [
+    # one happening may not both add and delete an atom, nor assign a fluent twice or
+    # assign and increase it (VAL's write/write mutex); nothing here reads what it writes
+    ("on", "off", "mutex", None), ("put", "put", "mutex", None), ("add", "put", "mutex", None),
+    # the same kind of change twice commutes: no mutex
+    ("on", "on", None, 0.0), ("off", "off", None, 0.0), ("add", "add", None, 2.0),
+])
+def test_write_write_mutex_in_one_happening(first, second, kind, level):
+    plan = f"1.000: ({first} a)\n1.000: ({second} b)\n"
+    result = validate(*_writes(), plan)
+    if kind is None:
+        assert result.valid, result.failure
+        assert result.values[("level",)] == level
+    else:
+        _fails(result, kind, f"({first} a)", f"({second} b)", "also changes")
+    # a millisecond apart they are two happenings, and both orders are fine
+    apart = f"1.000: ({first} a)\n1.001: ({second} b)\n"
+    assert validate(*_writes(), apart).valid
+
+
+# A hand-checked plan with simultaneous independent steps (adds of one atom, increases of
+# one fluent): at one instant they commute, so any order of the lines gives level 3.
+SIMULTANEOUS = """\
+0.000: (add a)
+0.000: (add b)
+0.000: (on a)
+0.000: (on b)
+2.000: (off a)
+2.000: (off b)
+3.000: (add a)
+"""
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.permutations(SIMULTANEOUS.splitlines()))
+def test_a_valid_plan_stays_valid_when_simultaneous_steps_are_reordered(lines):
+    result = validate(*_writes(), "\n".join(lines) + "\n")
+    assert result.valid, result.failure
+    assert result.values[("level",)] == 3.0
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.permutations(PAPER_PLAN.splitlines()))
+def test_the_paper_plan_validates_in_any_line_order(lines):
+    result = validate(*_paper(), "\n".join(lines) + "\n")
+    assert result.valid, result.failure
+    assert result.makespan == pytest.approx(540.016)
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.permutations(["1.000: (on a)", "1.000: (off b)", "0.500: (add a)"]))
+def test_a_mutex_is_found_in_any_order(lines):
+    _fails(validate(*_writes(), "\n".join(lines) + "\n"), "mutex", "also changes")

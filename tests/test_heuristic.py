@@ -1,0 +1,111 @@
+"""The relaxed-plan heuristic, checked against values worked out by hand on tiny tasks."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from test_search import LOCK, LOCK_PROBLEM, WATCH, WATCH_PROBLEM, _task
+
+from planner.ground import ground
+from planner.pddl import parse_domain, parse_problem
+from planner.search.heuristic import INF, RelaxedPlanHeuristic, interval, linear_in, satisfiable
+
+
+def _ground(domain, problem):
+    d = parse_domain(domain, "d.pddl")
+    return ground(d, parse_problem(problem, "p.pddl", d))
+
+
+def _names(task, ids):
+    return [f"{task.actions[i].name} {' '.join(task.actions[i].args)}" for i in ids]
+
+
+def test_interval_arithmetic_bounds_each_operator():
+    lo, hi = [2.0, -1.0], [3.0, 4.0]
+    f0, f1 = ("f", 0), ("f", 1)
+    assert interval(("c", 7.0), lo, hi, 0, 0) == (7.0, 7.0)
+    assert interval(f1, lo, hi, 0, 0) == (-1.0, 4.0)
+    assert interval(("d",), lo, hi, 0.5, 9.0) == (0.5, 9.0)
+    assert interval(("neg", f0), lo, hi, 0, 0) == (-3.0, -2.0)
+    assert interval(("+", f0, f1), lo, hi, 0, 0) == (1.0, 7.0)
+    assert interval(("-", f0, f1), lo, hi, 0, 0) == (-2.0, 4.0)
+    assert interval(("*", f0, f1), lo, hi, 0, 0) == (-3.0, 12.0)
+    assert interval(("/", f1, f0), lo, hi, 0, 0) == (-0.5, 2.0)
+    # a divisor interval holding 0 leaves the quotient unbounded
+    assert interval(("/", f0, f1), lo, hi, 0, 0) == (-INF, INF)
+    # 0 * inf counts as 0 (an unreached fluent times a zero coefficient)
+    assert interval(("*", ("c", 0.0), f0), [0.0], [INF], 0, 0) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("op, lo, hi, expected", [
+    (">=", -2.0, 0.0, True), (">=", -2.0, -0.1, False),
+    (">", -2.0, 0.0, False), (">", -2.0, 0.1, True),
+    ("<=", 0.0, 2.0, True), ("<=", 0.1, 2.0, False),
+    ("<", 0.0, 2.0, False), ("<", -0.1, 2.0, True),
+    ("=", -1.0, 1.0, True), ("=", 0.5, 1.0, False), ("=", -1.0, -0.5, False),
+])
+def test_a_condition_is_satisfiable_when_its_interval_can_meet_it(op, lo, hi, expected):
+    # the condition is (op (f0) 0): satisfiable when some value in [lo, hi] meets it
+    assert satisfiable((op, ("f", 0)), [lo], [hi], 0, 0) is expected
+
+
+def test_an_undefined_fluent_satisfies_nothing():
+    assert not satisfiable((">=", ("f", 0)), [math.nan], [math.nan], 0, 0)
+
+
+def test_linear_in_gives_offset_and_slope():
+    # 3 + 2 * f0 + f1 around f0 = 5, f1 = 1: alpha = 3 + 1 = 4, beta = 2
+    e = ("+", ("+", ("c", 3.0), ("*", ("c", 2.0), ("f", 0))), ("f", 1))
+    assert linear_in(e, 0, [5.0, 1.0]) == pytest.approx((4.0, 2.0))
+
+
+def test_two_independent_goals_cost_two_actions_in_parallel_time():
+    task = _ground(LOCK, LOCK_PROBLEM)
+    h_ff, h_time, preferred, running_needed, relaxed = RelaxedPlanHeuristic(task)(
+        task.init_atoms, task.init_values, [])
+    # the relaxation ignores that solo takes the lock: both solos, side by side, end at 3
+    assert (h_ff, h_time, running_needed) == (2.0, 3.0, False)
+    assert _names(task, relaxed) == ["solo a", "solo b"]
+    assert sorted(_names(task, preferred)) == ["solo a", "solo b"]
+
+
+def test_running_actions_supply_their_end_effects_at_their_end():
+    task = _ground(LOCK, LOCK_PROBLEM)
+    solo_a = task.action_index[("solo", ("a",))].index
+    # solo a runs until 3 and holds the lock: done b comes from team b at 4 (solo b: 3 + 3)
+    h_ff, h_time, preferred, running_needed, relaxed = RelaxedPlanHeuristic(task)(
+        frozenset(), task.init_values, [(3.0, solo_a, 3.0)], 0.0)
+    assert (h_ff, h_time, running_needed) == (1.0, 4.0, True)
+    assert _names(task, relaxed) == ["team b"] and _names(task, preferred) == ["team b"]
+
+
+def test_goal_state_costs_nothing_and_dead_ends_cost_infinity():
+    task = _ground(LOCK, LOCK_PROBLEM)
+    done = frozenset({task.atom_index[("done", "a")], task.atom_index[("done", "b")]})
+    assert RelaxedPlanHeuristic(task)(done, task.init_values, []) == (0.0, 0.0, (), False, [])
+    no_team = LOCK[:LOCK.index(" (:durative-action team")] + ")"
+    locked = _ground(no_team, LOCK_PROBLEM.replace("(:init (free))", "(:init)"))
+    assert RelaxedPlanHeuristic(locked)(locked.init_atoms, locked.init_values, [])[:2] == (INF, INF)
+
+
+def test_over_all_conditions_and_end_effects_chain_in_time():
+    task = _ground(WATCH, WATCH_PROBLEM)
+    h_ff, h_time, preferred, _, relaxed = RelaxedPlanHeuristic(task)(
+        task.init_atoms, task.init_values, [])
+    assert (h_ff, h_time) == (2.0, 5.0)
+    assert _names(task, relaxed) == ["look w1", "go w1 w2"]
+
+
+def test_numeric_threat_and_comfort_in_the_mini_squirrel():
+    # c2 starts at -0.2: comfort c2 first (20 s at 0.01/s to reach 0), then the task.
+    # Each task action lowers c1's pleasure (0.25) by 0.1: it survives two such harms, so
+    # the threat to c1's >= 0 costs 1 / (2 + 1). h_time is pinned as computed (regression).
+    task = _task()
+    h_ff, h_time, preferred, running_needed, relaxed = RelaxedPlanHeuristic(task)(
+        task.init_atoms, task.init_values, [])
+    assert _names(task, preferred) == ["comfort c2"]
+    assert _names(task, relaxed) == ["comfort c2", "move kenny home w1", "move kenny home boxw",
+                                     "pickup kenny t1 w1", "tidy kenny t1 boxw"]
+    assert h_ff == pytest.approx(5 + 1 / 3) and h_time == pytest.approx(20.001)
+    assert not running_needed
