@@ -9,8 +9,12 @@
    and its due action dispatched. Scripted observations (no audio) make the
    children drift during the task; each one triggers a replan. Goal: p95 at
    most 100 ms.
+3. Wall-clock pacing (moved here from the unit tests, which use a fake clock): the
+   paper's problem on a WallClock at --pace-speed; the wall seconds the run takes
+   against its loop seconds / speed. Goal: never ahead of the clock, and at most
+   0.5 s behind it.
 
-    python bench/bench_loop.py [--replans 40] [--skip-audio]
+    python bench/bench_loop.py [--replans 40] [--skip-audio] [--pace-speed 400]
 
 Prints a table; exits 1 when a goal is missed. Runs on one thread (set before
 numpy loads); pin it to one core with ``taskset -c 0`` for the reference number.
@@ -31,12 +35,21 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from planner.loop import EventLog, Loop, LoopConfig, Observation, SimClock, percentile  # noqa: E402
+from planner.loop import (  # noqa: E402
+    EventLog,
+    Loop,
+    LoopConfig,
+    Observation,
+    SimClock,
+    WallClock,
+    percentile,
+)
 from ser import hookup  # noqa: E402
 
 EXAMPLES = Path(hookup.__file__).resolve().parent / "assets" / "examples"
 CPU_GOAL = 0.05
 LATENCY_GOAL_MS = 100.0
+PACE_LATE_S = 0.5
 
 
 class Scripted:
@@ -115,6 +128,15 @@ def bench_latency(n: int, time_limit: float) -> dict:
             "initial_plan_ms": loop.compute[0] * 1000, "completed": summary["completed"]}
 
 
+def bench_pacing(speed: float, time_limit: float) -> dict:
+    model = hookup.build_model(*hookup.default_files(), time_limit=time_limit)
+    start = time.monotonic()
+    summary = Loop(model, WallClock(speed=speed), EventLog()).run()
+    wall = time.monotonic() - start
+    return {"wall_s": wall, "due_s": summary["completion_time"] / speed,
+            "completed": summary["completed"]}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--replans", type=int, default=40)
@@ -124,6 +146,8 @@ def main() -> int:
                         help="seconds of audio per microphone read (ser-loop --chunk)")
     parser.add_argument("--wall", action="store_true",
                         help="judge latency by wall clock (on an unshared core) instead of CPU time")
+    parser.add_argument("--pace-speed", type=float, default=400.0,
+                        help="WallClock speed of the pacing check (0 skips it)")
     args = parser.parse_args()
     ok = True
     rows = []
@@ -163,6 +187,14 @@ def main() -> int:
                  f"{lat['cpu_p50_ms']:.1f} / {lat['p50_ms']:.1f} / {lat['max_ms']:.1f} ms", "", ""))
     rows.append(("  replans measured", f"{lat['replans']} {lat['reasons']}", "", ""))
     rows.append(("  initial plan (not a replan)", f"{lat['initial_plan_ms']:.1f} ms", "", ""))
+    if args.pace_speed > 0:
+        pace = bench_pacing(args.pace_speed, args.time_limit)
+        late = pace["wall_s"] - pace["due_s"]
+        good = pace["completed"] and -0.01 <= late <= PACE_LATE_S
+        ok &= good
+        rows.append((f"wall-clock pacing at {args.pace_speed:g}x (wall s - loop s / speed)",
+                     f"{late:+.3f} s ({pace['wall_s']:.2f} s wall)",
+                     f"0..{PACE_LATE_S:g} s", "ok" if good else "MISSED"))
     width = max(len(r[0]) for r in rows)
     print(f"{'measure':<{width}}  {'value':<28} {'goal':<10} status")
     for name, value, goal, status in rows:

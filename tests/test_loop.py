@@ -18,6 +18,7 @@ from planner.loop import (
     StreamLost,
     WallClock,
     WorldState,
+    make_clock,
     read_events,
     simulate,
 )
@@ -171,13 +172,24 @@ def test_plan_is_dispatched_in_order_and_completes():
 def test_low_arousal_observations_lead_to_cheering_before_the_task_goes_on():
     sensor = ScriptedSensor("c1", [obs(12.0, "c1", -0.9), obs(13.0, "c1", -0.9)], end=20.0)
     loop, log, summary = run(ToyModel(), [sensor])
+    # belief 0.4 + 0.9 * (-0.9 - 0.4) = -0.77 at 12 s: off the prediction by 1.17 (> 0.3), and
+    # the running (work t2) loses its over-all arousal >= 0, so it is aborted at once
+    seen = types(log, "observation")[0]
+    assert seen["t"] == 12.0 and seen["belief"] == pytest.approx(-0.77)
+    broken = types(log, "plan_broken")
+    assert [(e["action"], e["when"], e["t"]) for e in broken] == [("(work t2)", "over_all", 12.0)]
+    aborted = types(log, "action_aborted")
+    assert [(e["action"], e["t"], e["why"]) for e in aborted] == [
+        ("(work t2)", 12.0, "(>= (arousal c1) 0)")]
     replans = types(log, "replan")
-    assert [r["reason"] for r in replans][1] in ("arousal_deviation", "conditions")
-    after = [e["action"] for e in types(log, "dispatch") if e["t"] >= 12.0]
-    assert after[0] == "(cheer c1)" and "(work t3)" in after
-    assert summary["completed"]
-    # the running work action's invariant broke, so it was aborted and redone later
-    assert types(log, "action_aborted") or types(log, "prediction_error")
+    assert [(r["reason"], r["t"]) for r in replans] == [("initial", 0.0), ("arousal_deviation", 12.0)]
+    assert replans[1]["also"] == ["conditions"]
+    after = [(e["t"], e["action"]) for e in types(log, "dispatch") if e["t"] >= 12.0]
+    # two cheers lift c1 from -0.77 past 0 before any work; then t2 is redone, then t3
+    assert [a for _, a in after] == ["(cheer c1)", "(cheer c1)", "(work t2)", "(work t3)"]
+    assert after[0][0] == 12.0
+    assert not any(e["action"] == "(work t2)" for e in types(log, "action_end") if e["t"] < 20)
+    assert summary["completed"] and summary["completion_time"] == pytest.approx(52.003)
 
 
 def test_one_unsure_utterance_does_not_flip_the_plan():
@@ -225,6 +237,37 @@ def test_no_plan_and_no_safe_action_waits_and_retries():
     assert len(waits) == 2 and waits[1]["t"] == 4.0 and waits[1]["retry_at"] == 12.0
     assert summary["replans"]["retry"] == 2 and summary["completed"]
     assert types(log, "dispatch")[0]["t"] == 12.0  # waited 4 s, then 8 s
+
+
+def test_back_off_doubles_up_to_its_cap_and_resets_after_a_plan():
+    from planner.loop.replan import Replanner
+
+    model = ToyModel()
+    model.unsolvable = 6
+    model.safe_steps = lambda state, now: []
+    replanner = Replanner(model, retry=4.0)  # cap: 8 x retry
+    waits = []
+    for now in (0.0, 10.0, 20.0, 30.0, 40.0, 50.0):
+        result = replanner.replan(model.initial_state(), [], model.goal(), now)
+        assert result.kind == "wait" and result.no_plan_reason == "unsolvable"
+        waits.append(result.retry_at - now)
+    assert waits == [4.0, 8.0, 16.0, 32.0, 32.0, 32.0]
+    assert replanner.replan(model.initial_state(), [], model.goal(), 60.0).kind == "plan"
+    model.unsolvable = 1
+    again = replanner.replan(model.initial_state(), [], model.goal(), 70.0)
+    assert again.retry_at == 74.0  # a plan in between: the next failure waits retry again
+
+
+def test_the_loop_waits_out_the_capped_back_off():
+    model = ToyModel()
+    model.unsolvable = 5
+    model.safe_steps = lambda state, now: []
+    loop, log, summary = run(model, retry=1.0)
+    waits = [e for e in types(log, "no_plan") if e["then"] == "wait"]
+    # retry 1 s, then 2, 4, 8 and 8 (capped at 8 x): the first plan comes at 23 s
+    assert [(e["t"], e["retry_at"]) for e in waits] == [
+        (0.0, 1.0), (1.0, 3.0), (3.0, 7.0), (7.0, 15.0), (15.0, 23.0)]
+    assert types(log, "dispatch")[0]["t"] == 23.0 and summary["completed"]
 
 
 def test_goal_change_replans():
@@ -312,14 +355,54 @@ def test_observation_validation():
     assert Observation(1.0, "c1", "arousal", 0.5, 0.5).args == ("c1",)
 
 
-def test_wall_clock_paces_the_loop():
+class FakeTime:
+    """Stands in for the ``time`` module: sleeping moves the clock, nothing else does."""
+
+    def __init__(self):
+        self.now = 1000.0
+        self.slept = 0.0
+
+    def monotonic(self):
+        return self.now
+
+    perf_counter = monotonic
+
+    def process_time(self):
+        return 0.0
+
+    def sleep(self, seconds):
+        assert seconds >= 0
+        self.now += seconds
+        self.slept += seconds
+
+
+@pytest.fixture
+def fake_time(monkeypatch):
+    """Wall-clock behaviour without real time (real timing lives in bench/bench_loop.py)."""
+    import planner.loop.clock
+    import planner.loop.core
+    import planner.loop.replan
+
+    fake = FakeTime()
+    for module in (planner.loop.clock, planner.loop.core, planner.loop.replan):
+        monkeypatch.setattr(module, "time", fake)
+    return fake
+
+
+def test_wall_clock_paces_the_loop(fake_time):
     log = EventLog()
     loop = Loop(ToyModel(work=1.0), WallClock(speed=20.0), log)
-    import time
-    start = time.monotonic()
     summary = loop.run()
-    elapsed = time.monotonic() - start
-    assert summary["completed"] and 0.1 <= elapsed < 2.0
+    # three 1 s works, 1 ms apart, at 20x: the loop sleeps 3.002 / 20 s of wall time in all
+    assert summary["completed"] and summary["completion_time"] == pytest.approx(3.002)
+    assert fake_time.slept == pytest.approx(3.002 / 20)
+    assert [e["t"] for e in types(log, "dispatch")] == pytest.approx([0.0, 1.001, 2.002])
+
+
+def test_wall_clock_speed_must_be_positive():
+    with pytest.raises(ValueError, match="speed above 0"):
+        WallClock(speed=0.0)
+    assert isinstance(make_clock(0), SimClock) and make_clock(2.0).speed == 2.0
 
 
 # -- the paper's domain with the real planner (scripted observations, no audio) ----------
@@ -410,16 +493,17 @@ def test_failure_of_an_action_that_starts_after_the_given_time():
     assert [e["action"] for e in types(log, "action_end")].count("(cheer c1)") >= 1
 
 
-def test_on_a_wall_clock_a_new_plan_starts_after_the_planner_thought():
-    import time
-
+def test_on_a_wall_clock_a_new_plan_starts_after_the_planner_thought(fake_time):
     class SlowToy(ToyModel):
         def plan(self, state, running, goal, now):
-            time.sleep(0.1)
+            fake_time.sleep(0.1)  # the planner thinks for 0.1 s of wall time
             return super().plan(state, running, goal, now)
 
     log = EventLog()
-    Loop(SlowToy(work=1.0), WallClock(speed=20.0), log).run()
+    summary = Loop(SlowToy(work=1.0), WallClock(speed=20.0), log).run()
     replan = types(log, "replan")[0]
     first = types(log, "dispatch")[0]
-    assert replan["latency"] >= 2.0 and first["t"] == pytest.approx(replan["latency"], abs=0.5)
+    # 0.1 s of thought at 20x is 2 loop seconds: the plan's first step starts then, not at 0
+    assert replan["latency"] == pytest.approx(2.0)
+    assert first["t"] == pytest.approx(2.0) and first["start"] == pytest.approx(2.0)
+    assert summary["completion_time"] == pytest.approx(2.0 + 3.002)
