@@ -120,11 +120,21 @@ def test_filter_gain_is_modest_shrinks_with_evidence_and_grows_with_silence():
 
 def test_one_low_utterance_does_not_replan_but_several_do():
     one, log1 = run({"c1": "HL"})
-    assert one.summary["replan_count"] == 0
+    assert one.summary["replan_count"] == 0 and not list(log1.of_type("action_aborted"))
     several, log2 = run({"c1": "LLLL"})
-    reasons = [e["reason"] for e in log2.of_type("replan")]
-    assert "conditions" in reasons or "arousal_deviation" in reasons
-    assert any(e["action"] == "(cheer c1)" for e in log2.of_type("dispatch"))
+    # the first low utterance moves the belief off the prediction (a deviation replan, the
+    # plan unchanged); the second takes c1 below 0, which breaks the running work's
+    # over-all: that work is aborted at once and the new plan cheers c1 first
+    replans = [(e["reason"], e["t"]) for e in log2.of_type("replan")]
+    assert [r for r, _ in replans] == ["initial", "arousal_deviation", "conditions"]
+    beliefs = [e["belief"] for e in log2.of_type("observation")]
+    assert beliefs[0] > 0 > beliefs[1]
+    aborted = list(log2.of_type("action_aborted"))
+    assert [(e["action"], e["t"]) for e in aborted] == [("(work t1)", replans[2][1])]
+    dispatched = [(e["t"], e["action"]) for e in log2.of_type("dispatch")]
+    later = [(t, a) for t, a in dispatched if t >= replans[2][1]]
+    assert later[0] == (replans[2][1], "(cheer c1)")
+    assert [a for _, a in dispatched].count("(work t1)") == 2  # aborted, then redone
     assert several.summary["completed"]
 
 

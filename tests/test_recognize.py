@@ -55,6 +55,8 @@ def test_file_and_stream_give_the_same_utterances(recognizer, session, tmp_path)
         ]
         np.testing.assert_allclose([u.p_high for u in streamed],
                                    [u.p_high for u in from_file.utterances], atol=1e-6)
+    for u in from_file.utterances:
+        assert u.arousal == ("high" if u.p_high >= recognizer.threshold else "low")
     assert from_file.duration == pytest.approx(len(session) / audio.SR, abs=1e-3)
 
 
@@ -79,7 +81,14 @@ def test_whole_file_as_one_utterance(recognizer, corpora_root):
     assert len(result.utterances) == 1
     u = result.utterances[0]
     assert u.start == 0.0 and u.end == pytest.approx(result.duration, abs=1e-3)
-    assert 0.0 <= u.p_high <= 1.0 and u.arousal in ("high", "low")
+    assert 0.0 < u.p_high < 1.0
+    assert u.arousal == ("high" if u.p_high >= recognizer.threshold else "low")
+    # the label follows the threshold, the probability does not: just above p_high it is low,
+    # at p_high exactly it is high (>=), and p_high stays the same number either way
+    for threshold, label in ((u.p_high + 1e-6, "low"), (u.p_high, "high"), (u.p_high - 1e-6, "high")):
+        rec = Recognizer.from_pretrained(threshold=threshold)
+        v = rec.recognize_file(corpora_root / CLIPS[1], segment="none").utterances[0]
+        assert (v.arousal, v.p_high) == (label, u.p_high), threshold
 
 
 def test_long_utterances_are_classified_in_windows(corpora_root):
