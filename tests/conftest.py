@@ -31,3 +31,21 @@ def corpora_root() -> Path:
 def pddl_bench_root() -> Path:
     """../shared/pddl; skips only off CI where it is absent."""
     return _need(PDDL_BENCH)
+
+
+def need_extra(module: str, extra: str):
+    """Import a module of an optional extra (pyproject's [project.optional-dependencies]).
+
+    Off CI it skips with the reason where the extra is not installed; in CI (env CI set) a
+    missing extra fails, so a broken install step cannot turn tests into silent skips.
+    Hard dependencies (numpy, torch, soundfile, librosa...) are plain imports: never skipped.
+    """
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError as exc:
+        why = f"{module} is missing ({exc}); it comes with pip install -e '.[{extra}]'"
+        if os.environ.get("CI"):
+            pytest.fail(f"{why}; CI must install the extra")
+        pytest.skip(why)

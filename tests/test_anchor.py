@@ -87,7 +87,8 @@ def test_stream_statistics_reach_the_whole_speakers_at_the_last_utterance():
 
 def _export_pair(tmp_path, weight=0.5):
     """One network exported with an anchor fused at ``weight`` and without one."""
-    torch = pytest.importorskip("torch")
+    import torch
+
     from ser.export import export
     from ser.model import MultiTaskLSTM
 
@@ -156,7 +157,6 @@ def test_broken_anchors_are_refused_with_the_file_named(tmp_path):
 
 
 def test_the_config_bounds_the_anchor(tmp_path):
-    pytest.importorskip("torch")
     from ser.train import load_config
 
     cfg = tmp_path / "c.yaml"
@@ -170,7 +170,6 @@ def test_the_config_bounds_the_anchor(tmp_path):
 
 def test_training_with_one_arousal_class_and_an_anchor_stops_before_training(tmp_path,
                                                                             monkeypatch):
-    pytest.importorskip("torch")
     import sys
     from pathlib import Path
 

@@ -8,11 +8,10 @@ import sys
 
 import numpy as np
 import pytest
+import soundfile as sf
 
 from ser import evaluate as ev
 from ser.cli.evaluate import main as eval_main
-
-sf = pytest.importorskip("soundfile")
 
 
 def test_ua_wa_f1_by_hand():

@@ -100,7 +100,7 @@ def test_noise_is_unvoiced_and_silence_quiet():
 
 
 def test_mfcc_and_centroid_agree_with_librosa():
-    librosa = pytest.importorskip("librosa")
+    import librosa
     rng = np.random.default_rng(1)
     y = (tone(180.0) + 0.02 * rng.standard_normal(SR)).astype(np.float32)
     x = F.extract(y)
@@ -112,8 +112,8 @@ def test_mfcc_and_centroid_agree_with_librosa():
 
 
 def test_pitch_tracks_yin_on_speech(corpora_root):
-    librosa = pytest.importorskip("librosa")
-    sf = pytest.importorskip("soundfile")
+    import librosa
+    import soundfile as sf
     y, sr = sf.read(corpora_root / "ravdess/Actor_01/03-01-05-02-01-01-01.flac", dtype="float32")
     x = F.extract(y)
     yin = librosa.yin(y, fmin=60, fmax=500, sr=sr, frame_length=640, hop_length=F.HOP_LENGTH)
@@ -187,7 +187,7 @@ def test_import_is_numpy_only():
 
 
 def test_cache_roundtrip_and_errors(tmp_path):
-    sf = pytest.importorskip("soundfile")
+    import soundfile as sf
     good = tmp_path / "a.wav"
     sf.write(good, tone(150.0, 0.5), SR)
     bad = tmp_path / "b.wav"

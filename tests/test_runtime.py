@@ -6,16 +6,14 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from ser import features as F
 from ser.errors import InputError
-from ser.normalize import Stats
-from ser.runtime import DEFAULT_MODEL, ArousalModel, decimate, prepare
-
-torch = pytest.importorskip("torch")
-
 from ser.export import export  # noqa: E402
 from ser.model import MultiTaskLSTM  # noqa: E402
+from ser.normalize import Stats
+from ser.runtime import DEFAULT_MODEL, ArousalModel, decimate, prepare
 
 D = F.N_FEATURES
 

@@ -71,11 +71,11 @@ def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
 
 def test_answer_picks_the_member_kind(tmp_path):
     """On a model of both kinds, `answer` forces one kind; `auto` follows the frames heard."""
+    import torch
+
     from ser.export import export
     from ser.model import MultiTaskLSTM
     from ser.normalize import Stats
-
-    torch = pytest.importorskip("torch")
     torch.manual_seed(0)
     d = 26
     nets = [MultiTaskLSTM(d).eval() for _ in range(2)]

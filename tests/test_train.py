@@ -11,9 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-sf = pytest.importorskip("soundfile")
+import soundfile as sf
+import torch
 
 from ser import train  # noqa: E402
 from ser.cli.train import main as train_main  # noqa: E402
@@ -219,7 +218,12 @@ def test_file_members_learn_from_files_normalised_alone(tmp_path, corpus):
     cfg = write_config(tmp_path, corpus, tmp_path / "f", epochs=2)
     summary = train.run(cfg, {"train": {"file_ensemble": 1}}, progress=False)
     assert summary["members"] == 2 and summary["file_members"] == 1
-    assert summary["validation"]["ua"] >= 0 and summary["validation_file"]["ua"] >= 0
+    # the toy task is easy: both kinds of member must have learnt it (2 epochs give UA 1.0
+    # here), each scored on its own held-out utterances
+    for key in ("validation", "validation_file"):
+        report = summary[key]
+        assert report["ua"] >= 0.9, (key, report)
+        assert report["n"] > 0 and sum(map(sum, report["confusion"])) == report["n"]
     m = ArousalModel.load(tmp_path / "f/model.npz")
     assert m.member_context == ("speaker", "file")
     assert m.file_switch_frames == 1000.0
