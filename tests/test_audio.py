@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 import warnings
 
 import numpy as np
@@ -97,17 +96,39 @@ def test_info(tmp_path):
     assert i.duration == pytest.approx(1.0)
 
 
-def test_file_source_replays_like_a_microphone(tmp_path):
+def test_file_source_replays_like_a_microphone(tmp_path, monkeypatch):
     y = tone(16000, 0.55)
     p = tmp_path / "x.wav"
     sf.write(p, y, 16000, subtype="FLOAT")
     chunks = list(audio.FileSource(p, chunk_seconds=0.1))
     assert [len(c) for c in chunks] == [1600] * 5 + [800]
     assert np.array_equal(np.concatenate(chunks), audio.load(p))
-    t0 = time.monotonic()
-    paced = list(audio.FileSource(p, chunk_seconds=0.1, speed=1.0))
-    assert time.monotonic() - t0 >= 0.5  # real time: 0.55 s of audio
-    assert np.array_equal(np.concatenate(paced), np.concatenate(chunks))
+    # paced replay on a fake clock (no real time in tests): each chunk leaves once its last
+    # sample would have been recorded, at speed x real time
+    for speed in (1.0, 2.0):
+        clock = _FakeTime()
+        monkeypatch.setattr(audio, "time", clock)
+        paced, released = [], []
+        for c in audio.FileSource(p, chunk_seconds=0.1, speed=speed):
+            paced.append(c)
+            released.append(clock.now - 1000.0)
+        expected = [0.1, 0.2, 0.3, 0.4, 0.5, 0.55]
+        assert released == pytest.approx([t / speed for t in expected])
+        assert np.array_equal(np.concatenate(paced), np.concatenate(chunks))
+
+
+class _FakeTime:
+    """Stands in for the ``time`` module: only sleeping moves the clock."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def monotonic(self):
+        return self.now
+
+    def sleep(self, seconds):
+        assert seconds >= 0
+        self.now += seconds
 
 
 def test_array_source_matches_file_path(tmp_path):
