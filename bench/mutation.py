@@ -39,7 +39,8 @@ EQUIVALENT = REPO / "bench" / "mutation_equivalent.md"
 
 # module -> (files mutmut mutates, fast test files that cover it)
 TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
-    "ser.vad": (["ser/vad.py"], ["tests/test_vad.py", "tests/test_segment.py"]),
+    "ser.vad": (["ser/vad.py"], ["tests/test_vad.py", "tests/test_vad_reference.py",
+                                 "tests/test_segment.py"]),
     "ser.segment": (["ser/segment.py"], ["tests/test_segment.py", "tests/test_vad.py"]),
     "ser.features": (["ser/features.py"], ["tests/test_features.py", "tests/test_normalize.py"]),
     "ser.normalize": (["ser/normalize.py"], ["tests/test_normalize.py", "tests/test_runtime.py"]),
