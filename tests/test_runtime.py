@@ -18,8 +18,18 @@ from ser.runtime import DEFAULT_MODEL, ArousalModel, decimate, prepare
 D = F.N_FEATURES
 
 
+def torch_input(f, stats, dec, clip):
+    """The network's input prepared here, in torch, not by ser.runtime.prepare: z-normalise
+    by the stats, clip to +-clip, average each run of ``dec`` frames (the last run may be
+    shorter)."""
+    x = (torch.from_numpy(np.asarray(f, np.float64)) - torch.from_numpy(stats.mean)) \
+        / torch.from_numpy(stats.std)
+    x = torch.clamp(x, -clip, clip)
+    return torch.stack([x[i:i + dec].mean(0) for i in range(0, len(x), dec)]).float()
+
+
 def torch_probs(model, feats, stats, dec, clip, temperature):
-    inputs = [prepare(f, stats, dec, clip) for f in feats]
+    inputs = [torch_input(f, stats, dec, clip).numpy() for f in feats]
     lengths = torch.tensor([len(x) for x in inputs])
     x = torch.zeros(len(inputs), int(lengths.max()), D)
     for i, z in enumerate(inputs):
@@ -41,6 +51,8 @@ def test_export_matches_torch(tmp_path, pooling, input_stats):
     feats = [rng.normal(size=(n, D)).astype(np.float32) * 2 for n in (1, 3, 37, 250, 120, 8)]
     got = rt.predict(feats)
     want, out = torch_probs(model, feats, stats, 4, 6.0, 1.3)
+    beyond = sum(int((np.abs((f - stats.mean) / stats.std) > 6.0).sum()) for f in feats)
+    assert beyond > 100  # the clip is part of what is compared
     assert np.abs(got - want).max() < 1e-5
     heads = rt.forward([rt.prepare(f) for f in feats])
     gender = torch.softmax(out["gender"], 1).numpy()
@@ -50,6 +62,18 @@ def test_export_matches_torch(tmp_path, pooling, input_stats):
     # batching must not change results: one at a time gives the same numbers
     single = np.concatenate([rt.predict([f]) for f in feats])
     assert np.abs(single - got).max() < 1e-6
+
+
+def test_input_preparation_matches_an_independent_one():
+    rng = np.random.default_rng(11)
+    stats = Stats(rng.normal(size=D), rng.uniform(0.5, 2, size=D), 100.0)
+    for n, dec in ((1, 4), (9, 4), (37, 3), (40, 1)):
+        f = (rng.normal(size=(n, D)) * 8).astype(np.float32)  # many values beyond +-6
+        want = torch_input(f, stats, dec, 6.0).numpy()
+        got = prepare(f, stats, dec, 6.0)
+        assert got.shape == want.shape == (-(-n // dec), D)
+        assert np.abs(got - want).max() < 1e-5
+        assert np.abs(got).max() <= 6.0 + 1e-6
 
 
 def test_per_utterance_stats(tmp_path):
