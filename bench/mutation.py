@@ -49,7 +49,8 @@ TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
     "ser.hookup": (["ser/hookup.py"], ["tests/test_hookup.py"]),
     "planner.pddl": (["planner/pddl/*.py"], ["tests/test_pddl_parser.py", "tests/test_ground.py"]),
     "planner.ground": (["planner/ground.py"], ["tests/test_ground.py", "tests/test_search.py"]),
-    "planner.search": (["planner/search/*.py"], ["tests/test_search.py"]),
+    "planner.search": (["planner/search/*.py"], ["tests/test_search.py", "tests/test_heuristic.py",
+                                                "tests/test_schedule.py"]),
     "planner.validate": (
         ["planner/validate.py"],
         ["tests/test_validate.py", "tests/test_squirrel_domain.py"],
