@@ -66,21 +66,60 @@ def test_social_domain_roundtrip():
 
 
 @pytest.mark.parametrize("bad, where, words", [
-    ("(:predicates (busy) (busy2", (7, 1), "never closed"),
+    ("(:predicates (busy) (busy2", (7, 1), "'(' is never closed"),
     ("(:predicates (busy) (happy ?c - child))(:action a :parameters (?x) :precondition (sad ?x))", (7, 82), "unknown predicate 'sad'"),
-    ("(:predicates (busy))(:action a :parameters () :precondition (or (busy) (busy)))", (7, 61), "disjunctive"),
+    ("(:predicates (busy))(:action a :parameters () :precondition (or (busy) (busy)))", (7, 61), "unsupported feature: :disjunctive-preconditions ('or')"),
     ("(:predicates (busy))(:action a :parameters () :precondition (busy ?y))", (7, 67), "undeclared variable '?y'"),
-    ("(:predicates (p ?x))(:action a :parameters (?x) :precondition (p ?x ?x))", (7, 63), "takes 1 arguments"),
+    ("(:predicates (p ?x))(:action a :parameters (?x) :precondition (p ?x ?x))", (7, 63), "predicate 'p' takes 1 arguments, got 2"),
     ("(:predicates (p ?x - kid))", (1, 1), "unknown type 'kid'"),
-    ("(:derived (p) (q))", (7, 1), "derived"),
+    ("(:derived (p) (q))", (7, 1), "unsupported feature: derived predicates (:derived)"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (> ?duration 1) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 63),
+     "expected (= ?duration E), (<= ?duration E) or (>= ?duration E)"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f) ?duration) "
+     ":effect (p))", (7, 81), "'?duration' outside a durative action"),
+    ("(:functions (f) - child)", (7, 17),
+     "unsupported feature: object fluents (function type other than number)"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (= ?duration 1) "
+     ":condition (at begin (p)) :effect (at end (p)))", (7, 90),
+     "a durative action's condition needs 'at start', 'over all' or 'at end'"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (forall ?x (p)))",
+     (7, 78), "expected (VARIABLES), found '?x'"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (p))) (extra)",
+     (7, 76), "text after the definition"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f) (g)) "
+     ":effect (p))", (7, 81), "unknown function 'g'"),
+    ("(:predicates (p))((:action))", (7, 19), "expected a keyword, found a list"),
+    ("(:predicates (p))(:action a :parameters ((?x)) :precondition (p) :effect (p))", (7, 42),
+     "expected a name, found a list"),
 ])
 def test_errors_carry_line_and_column(bad, where, words):
     text = "(define (domain d)\n (:requirements :strips :typing)\n (:types child)\n\n\n\n" + bad + ")"
     with pytest.raises(PDDLError) as e:
         parse_domain(text, "bad.pddl")
     assert (e.value.line, e.value.column) == where, str(e.value)
-    assert words in str(e.value)
-    assert str(e.value).startswith(f"bad.pddl:{where[0]}:{where[1]}: ")
+    assert str(e.value) == f"bad.pddl:{where[0]}:{where[1]}: {words}"
+
+
+def test_comments_and_bare_fluents():
+    # a comment on the last line, with no newline after it, ends the text cleanly
+    d = parse_domain("(define (domain d) (:requirements :fluents) (:predicates (p))\n"
+                     " (:functions (f)) ; the budget\n"
+                     " (:action a :parameters () :precondition (> f 1) :effect (increase f 1)))\n"
+                     "; end", "d.pddl")
+    a = d.action("a")
+    assert a.precondition == ast.Comparison(">", ast.FluentRef("f", ()), ast.Number(1.0))
+    assert a.effects[0] == ast.NumericEffect("increase", ast.FluentRef("f", ()), ast.Number(1.0))
+
+
+def test_problem_fields_and_default_source():
+    d = parse_domain("(define (domain d) (:predicates (p)))", "d.pddl")
+    p = parse_problem("(define (problem q) (:domain d) (:requirements :typing) (:init (p))"
+                      " (:goal (p)))", domain=d)
+    assert (p.name, p.domain_name, p.requirements, p.source) == ("q", "d", (":typing",), "<problem>")
+    assert p.init_atoms == (ast.Atom("p", ()),)
+    with pytest.raises(PDDLError, match=r"^<problem>:1:57: unknown or unsupported problem section ':bogus'$"):
+        parse_problem("(define (problem q) (:domain d) (:init (p)) (:goal (p)) (:bogus))")
 
 
 @pytest.mark.parametrize("req", [":timed-initial-literals", ":derived-predicates", ":continuous-effects", ":frobnicate"])
