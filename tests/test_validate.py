@@ -356,3 +356,57 @@ def test_the_paper_plan_validates_in_any_line_order(lines):
 @given(st.permutations(["1.000: (on a)", "1.000: (off b)", "0.500: (add a)"]))
 def test_a_mutex_is_found_in_any_order(lines):
     _fails(validate(*_writes(), "\n".join(lines) + "\n"), "mutex", "also changes")
+
+
+READS = """(define (domain reads)
+(:requirements :durative-actions :fluents :conditional-effects :negative-preconditions)
+(:predicates (lit) (seen ?x) (glow ?x))
+(:functions (level))
+(:action on :parameters (?x) :precondition (seen ?x) :effect (lit))
+(:action dark :parameters (?x) :precondition (not (lit)) :effect (seen ?x))
+(:action neg :parameters (?x) :precondition (> (- (level)) -1) :effect (seen ?x))
+(:action add :parameters (?x) :precondition (seen ?x) :effect (increase (level) 1))
+(:action shine :parameters (?x) :precondition (seen ?x)
+ :effect (when (and (lit) (> (level) 0.5)) (glow ?x)))
+(:durative-action hold :parameters (?x) :duration (= ?duration 2)
+ :condition (and (at start (seen ?x)) (at end (lit))) :effect (at end (glow ?x))))
+"""
+
+
+def _reads(goal="(seen a)"):
+    domain = parse_domain(READS, "reads.pddl")
+    problem = parse_problem(f"""(define (problem p) (:domain reads) (:objects a b)
+      (:init (seen a) (= (level) 0)) (:goal {goal}))""", "p.pddl", domain)
+    return domain, problem
+
+
+def test_reads_through_not_and_negation_are_mutex_with_a_write():
+    # (not (lit)) reads lit; (- (level)) reads level: each clashes with a write at that instant
+    result = validate(*_reads(), "1.0: (on a)\n1.0: (dark b)\n")
+    assert result.failure == ("1.000: (on a) and 1.000: (dark b) interfere at 1.000: the first "
+                              "changes (lit), which the second reads")
+    result = validate(*_reads(), "1.0: (add a)\n1.0: (neg b)\n")
+    assert result.kind == "mutex" and result.failure.endswith("changes (level), which the second reads")
+
+
+def test_a_conditional_effect_needs_its_whole_condition():
+    goal = "(glow a)"
+    assert validate(*_reads(goal), "1.0: (on a)\n2.0: (add a)\n3.0: (shine a)\n").valid
+    # level is still 0 (not above 0.5): half the condition holds, nothing glows, the goal fails
+    _fails(validate(*_reads(goal), "1.0: (on a)\n3.0: (shine a)\n"), "goal", "(glow a)")
+    _fails(validate(*_reads(goal), "2.0: (add a)\n3.0: (shine a)\n"), "goal", "(glow a)")
+
+
+def test_at_end_conditions_and_unknown_objects_are_named():
+    result = validate(*_reads(), "0.0: (hold a) [2.0]\n")
+    assert (result.kind, result.failure) == (
+        "condition", "0.000: (hold a) [end]: at-end condition (lit) is false")
+    assert validate(*_reads(), "0.0: (hold a) [2.0]\n1.0: (on a)\n").valid
+    result = validate(*_reads(), "0.0: (on zz)\n")
+    assert (result.kind, result.failure) == ("step", "(on zz): unknown object 'zz'")
+
+
+def test_comments_after_a_step_are_ignored():
+    steps = read_plan("1.0: (on a) ; lights; on\n; nothing\n2.5: (add a)\n")
+    assert [(s.time, s.name, s.args) for s in steps] == [(1.0, "on", ("a",)), (2.5, "add", ("a",))]
+    assert validate(*_reads(), "1.0: (on a) ; lights\n").valid
