@@ -31,6 +31,7 @@ import shutil
 import subprocess
 import sys
 import time
+from fnmatch import fnmatch
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,6 +60,11 @@ TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
 }
 # slow tests that pin nothing the fast ones miss (a librosa cross-check of 25 s)
 DESELECT = ["tests/test_features.py::test_mfcc_and_centroid_agree_with_librosa"]
+# functions left out of the sample, with the reason (fnmatch patterns over mutant names)
+EXCLUDE = {
+    "planner.loop.timeline.x_plot_timeline__mutmut_*":
+        "matplotlib styling of the session plot: looked at, not asserted",
+}
 MIN_PER_MODULE = 15
 GOAL_OVERALL, GOAL_MODULE = 0.85, 0.75
 KILLED = {"killed", "timeout", "segfault"}
@@ -129,7 +135,7 @@ def _meta(work: Path) -> dict[str, int | None]:
 def _generate(work: Path) -> list[str]:
     subprocess.run([sys.executable, "-c", GENERATE], cwd=work, env=_env(), check=True,
                    stdout=subprocess.DEVNULL)
-    return sorted(_meta(work))
+    return sorted(n for n in _meta(work) if not any(fnmatch(n, p) for p in EXCLUDE))
 
 
 def _allocate(counts: dict[str, int], total: int) -> dict[str, int]:

@@ -507,3 +507,71 @@ def test_on_a_wall_clock_a_new_plan_starts_after_the_planner_thought(fake_time):
     assert replan["latency"] == pytest.approx(2.0)
     assert first["t"] == pytest.approx(2.0) and first["start"] == pytest.approx(2.0)
     assert summary["completion_time"] == pytest.approx(2.0 + 3.002)
+
+
+def test_the_pddl_model_explains_compound_conditions(tmp_path):
+    from planner.loop.pddl_model import PddlModel
+
+    domain, problem = tmp_path / "m.pddl", tmp_path / "p.pddl"
+    domain.write_text("""(define (domain m) (:requirements :durative-actions :fluents)
+     (:predicates (ok)) (:functions (p) (q))
+     (:durative-action go :parameters () :duration (= ?duration 2)
+      :condition (and (at start (>= (+ (p) (* 2 (q))) 1.5)) (over all (> (- (p) (q)) (- 1)))
+                      (at end (< (/ (p) ?duration) 3)))
+      :effect (at end (ok)))
+     (:action bump :parameters () :precondition (ok)
+      :effect (and (increase (p) 1) (increase (q) 1))))""")
+    problem.write_text("(define (problem x) (:domain m) (:init (= (p) 0.2) (= (q) 0.1)) (:goal (ok)))")
+    model = PddlModel.from_files(str(domain), str(problem))
+    state, go = model.initial_state(), Step(0.0, "go", (), 2.0)
+    assert model.check(state, go, START) == "(>= (+ (p) (* 2 (q))) 1.5) [p = 0.2, q = 0.1]"
+    state.fluents[("p",)] = 20.0
+    assert model.check(state, go, START) is None
+    assert model.check(state, go, END) == "(< (/ (p) 2) 3) [p = 20]"
+    state.fluents[("q",)] = 30.0
+    assert model.check(state, go, OVER_ALL) == "(> (- (p) (q)) -1) [p = 20, q = 30]"
+
+
+def test_summary_counts_and_event_fields():
+    sensor = ScriptedSensor("c1", [obs(1.0, "c1", 0.3, 0.8), lost(2.0, "c1"),
+                                   Observation(3.0, "c1", "smile", 0.5, 0.5)], end=3.0)
+    loop, log, summary = run(ToyModel(work=60.0), [sensor], half_life=20.0)
+    assert summary["dispatched"] == 3 == len(types(log, "dispatch"))
+    stale = types(log, "estimate_stale")[0]
+    assert (stale["child"], stale["fluent"]) == ("c1", "arousal")
+    ignored = types(log, "observation_ignored")
+    assert [(e["t"], e["fluent"], e["value"], e["why"]) for e in ignored] == [
+        (3.0, "smile", 0.5, "the model has no such fluent")]
+
+
+def test_half_heard_utterances_are_logged_with_their_value_but_not_acted_on():
+    class Closing(ScriptedSensor):
+        def close(self, t):
+            return [obs(t, "c1", -0.5, 0.4)]
+
+    sensor = Closing("c1", [obs(1.0, "c1", 0.5)], end=100.0)
+    log = EventLog()
+    loop = Loop(ToyModel(), SimClock(), log, [sensor], LoopConfig(),
+                should_stop=lambda: loop.now >= 5.0)
+    loop.run()
+    last = [e for e in types(log, "observation") if e.get("acted_on") is False]
+    assert len(last) == 1 and last[0]["value"] == -0.5 and last[0]["confidence"] == 0.4
+
+
+def test_replanner_reports_the_cpu_time_of_the_planner_call(monkeypatch):
+    import planner.loop.replan as R
+
+    class Clock:
+        cpu = [100.0, 100.25]
+
+        def perf_counter(self):
+            return 7.0
+
+        def process_time(self):
+            return self.cpu.pop(0)
+
+    monkeypatch.setattr(R, "time", Clock())
+    replanner = R.Replanner(ToyModel())
+    model = replanner.model
+    assert replanner.replan(model.initial_state(), [], model.goal(), 0.0).kind == "plan"
+    assert replanner.last_cpu == pytest.approx(0.25)
