@@ -39,24 +39,25 @@ SCRATCH = REPO / ".mutation"
 EQUIVALENT = REPO / "bench" / "mutation_equivalent.md"
 
 # module -> (files mutmut mutates, fast test files that cover it)
+SER = "tests/test_ser_contracts.py"  # small contracts of every ser module
 TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
-    "ser.vad": (["ser/vad.py"], ["tests/test_vad.py", "tests/test_vad_reference.py",
-                                 "tests/test_segment.py"]),
-    "ser.segment": (["ser/segment.py"], ["tests/test_segment.py", "tests/test_vad.py"]),
-    "ser.features": (["ser/features.py"], ["tests/test_features.py", "tests/test_normalize.py"]),
-    "ser.normalize": (["ser/normalize.py"], ["tests/test_normalize.py", "tests/test_runtime.py"]),
-    "ser.runtime": (["ser/runtime.py"], ["tests/test_runtime.py"]),
-    "ser.recognize": (["ser/recognize.py"], ["tests/test_recognize.py"]),
-    "ser.hookup": (["ser/hookup.py"], ["tests/test_hookup.py"]),
+    "ser.vad": (["ser/vad.py"],
+                ["tests/test_vad.py", "tests/test_vad_reference.py", "tests/test_segment.py", SER]),
+    "ser.segment": (["ser/segment.py"], ["tests/test_segment.py", "tests/test_vad.py", SER]),
+    "ser.features": (["ser/features.py"],
+                     ["tests/test_features.py", "tests/test_normalize.py", SER]),
+    "ser.normalize": (["ser/normalize.py"],
+                      ["tests/test_normalize.py", "tests/test_runtime.py", SER]),
+    "ser.runtime": (["ser/runtime.py"], ["tests/test_runtime.py", SER]),
+    "ser.recognize": (["ser/recognize.py"], ["tests/test_recognize.py", SER]),
+    "ser.hookup": (["ser/hookup.py"], ["tests/test_hookup.py", SER]),
     "planner.pddl": (["planner/pddl/*.py"], ["tests/test_pddl_parser.py", "tests/test_ground.py"]),
     "planner.ground": (["planner/ground.py"], ["tests/test_ground.py", "tests/test_search.py"]),
-    "planner.search": (["planner/search/*.py"], ["tests/test_search.py", "tests/test_heuristic.py",
-                                                "tests/test_schedule.py"]),
-    "planner.validate": (
-        ["planner/validate.py"],
-        ["tests/test_validate.py", "tests/test_squirrel_domain.py"],
-    ),
-    "planner.loop": (["planner/loop/*.py"], ["tests/test_loop.py"]),
+    "planner.search": (["planner/search/*.py"],
+                       ["tests/test_search.py", "tests/test_heuristic.py", "tests/test_schedule.py"]),
+    "planner.validate": (["planner/validate.py"],
+                         ["tests/test_validate.py", "tests/test_squirrel_domain.py"]),
+    "planner.loop": (["planner/loop/*.py"], ["tests/test_loop.py", "tests/test_hookup.py"]),
 }
 # slow tests that pin nothing the fast ones miss (a librosa cross-check of 25 s)
 DESELECT = ["tests/test_features.py::test_mfcc_and_centroid_agree_with_librosa"]

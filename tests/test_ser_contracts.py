@@ -1,0 +1,134 @@
+"""Small contracts of the speech side that the mutation run found unpinned."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from ser import features as F
+from ser import normalize as N
+from ser import runtime, vad
+from ser.errors import InputError
+
+
+def test_vad_bands_follow_the_mel_scale_and_are_at_least_one_bin_wide():
+    mel = 2595.0 * np.log10(1.0 + np.array([vad.F_MIN, vad.F_MAX]) / 700.0)
+    hz = 700.0 * (10.0 ** (np.linspace(mel[0], mel[1], vad.N_BANDS + 1) / 2595.0) - 1.0)
+    want = np.round(hz * vad.N_FFT / vad.SR).astype(int)
+    for i in range(1, len(want)):
+        want[i] = max(want[i], want[i - 1] + 1)
+    edges = vad._band_edges()
+    assert edges.tolist() == np.minimum(want, vad.N_FFT // 2 + 1).tolist()
+    assert np.all(np.diff(edges) >= 1) and edges[0] == round(vad.F_MIN * vad.N_FFT / vad.SR)
+    # each edge frequency maps back to its own band index, a frequency between to the nearest
+    edge_hz = edges * vad.SR / vad.N_FFT
+    assert [vad._band_index(f) for f in edge_hz] == list(range(len(edges)))
+    assert vad._band_index(edge_hz[3] + 0.1 * (edge_hz[4] - edge_hz[3])) == 3
+
+
+def test_vad_features_are_float32_frames():
+    y = np.random.default_rng(0).normal(0, 0.05, 8000).astype(np.float32)
+    x = vad.features(y)
+    assert x.dtype == np.float32 and x.shape[0] == vad.n_frames(len(y)) and np.isfinite(x).all()
+
+
+def test_mel_filterbank_is_htk_triangles_as_librosa_builds_them():
+    import librosa
+
+    want = librosa.filters.mel(sr=F.SR, n_fft=F.N_FFT, n_mels=F.N_MELS, fmin=20.0,
+                               fmax=F.SR / 2, htk=True, norm=None)
+    got = F._mel_filterbank(F.N_MELS, F.N_FFT, F.SR)
+    assert got.shape == want.shape and np.abs(got - want).max() < 1e-6
+
+
+def test_quantiles_equal_numpy_percentiles():
+    a = np.random.default_rng(1).normal(size=(37, 4))
+    qs = (0.0, 0.1, 0.25, 0.5, 0.9, 1.0)
+    want = np.percentile(a, [100 * q for q in qs], axis=0).ravel()
+    assert np.allclose(N._quantiles(a, qs), want)
+
+
+def test_grouped_normalisation_uses_the_mean_weight_and_matches_groups_one_to_one():
+    rng = np.random.default_rng(2)
+    feats = [rng.normal(3.0, 2.0, size=(200, 2)), rng.normal(-1.0, 0.5, size=(150, 2))]
+    prior = N.Stats(np.zeros(2), np.ones(2), 1e4)
+    full = N.normalize_grouped(feats, ["a", "b"], prior, 100.0, mean_weight=1.0)
+    half = N.normalize_grouped(feats, ["a", "b"], prior, 100.0, mean_weight=0.5)
+    assert all(x.dtype == np.float32 for x in full)
+    table = N.fit_groups(feats, ["a", "b"], prior, 100.0, mean_weight=0.5)
+    assert np.allclose(half[0], table["a"].apply(feats[0]))
+    assert not np.allclose(half[0], full[0])
+    with pytest.raises(ValueError):
+        N.normalize_grouped(feats, ["a"], prior, 100.0)
+
+
+def test_stats_without_a_prior_ignore_the_mean_weight():
+    x = np.random.default_rng(3).normal(2.0, 3.0, size=(500, 3))
+    r = N.RunningStats(3)
+    r.update(x, active_only=False)
+    s = r.stats(None, 0.0, 0.5)
+    assert np.allclose(s.mean, x.mean(0)) and np.allclose(s.std, x.std(0), rtol=1e-3)
+    assert s.apply(x).dtype == np.float32
+
+
+def test_softmax_is_stable_for_large_logits():
+    p = runtime._softmax(np.array([[1000.0, 0.0], [-1000.0, -999.0]]))
+    assert np.isfinite(p).all() and np.allclose(p.sum(1), 1.0)
+    assert p[0, 0] == pytest.approx(1.0) and p[1, 1] == pytest.approx(1 / (1 + np.exp(-1)))
+
+
+def test_unreadable_model_and_bad_keep_offset_name_what_is_wrong(tmp_path):
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(InputError, match=r"broken\.npz.*not a readable \.npz model"):
+        runtime.ArousalModel.load(bad)
+    model = runtime.ArousalModel.load()
+    for value in (-0.1, 1.0, 2.0):
+        with pytest.raises(InputError, match=r"--keep-offset.*must be at least 0 and below 1"):
+            model.set_keep_offset(value, "--keep-offset")
+    model.set_keep_offset(0.25)
+    assert model.keep_offset == 0.25
+
+
+def test_a_stream_uses_the_normaliser_it_is_given():
+    from ser.recognize import Recognizer, UtteranceResult
+
+    rec = Recognizer.from_pretrained()
+    mine = rec.model.normalizer()
+    stream = rec.stream(mine)
+    assert stream.normalizer is mine and rec.stream().normalizer is not mine
+    assert stream.push(np.zeros(1600, np.float32)) == [] and stream.state["buffered_seconds"] >= 0
+    u = UtteranceResult(1.23456, 2.5, "high", 0.876543)
+    assert u.to_dict() == {"start": 1.235, "end": 2.5, "arousal": "high", "p_high": 0.8765}
+
+
+def test_child_stats_of_a_silent_child_and_the_default_model_offers_safe_actions():
+    from ser.hookup import SAFE_ACTIONS, ChildStats, build_model, default_files
+
+    assert ChildStats().as_dict() == {"utterances": 0, "high_pct": 0.0, "low_pct": 0.0,
+                                      "mean_p_high": None}
+    s = ChildStats(2, Counter(high=1, low=1), 1.2)
+    assert s.as_dict() == {"utterances": 2, "high_pct": 50.0, "low_pct": 50.0, "mean_p_high": 0.6}
+    model = build_model(*default_files(), time_limit=2.0)
+    state = model.initial_state()
+    state.fluents[("arousal", "c1")] = -0.5
+    safe = model.safe_steps(state, 0.0)
+    assert safe and safe[0].name in SAFE_ACTIONS
+
+
+def test_recorded_observations_of_another_sensor_reach_the_loop(tmp_path):
+    from test_loop import ToyModel
+
+    from planner.loop import EventLog
+    from ser.hookup import run_session
+
+    face = tmp_path / "face_c1.jsonl"
+    face.write_text('{"t": 12.0, "fluent": "arousal", "value": -0.9, "confidence": 0.9}\n')
+    log = EventLog()
+    result = run_session(ToyModel(), {}, speed=0, log=log, observation_files={"c1": str(face)})
+    seen = list(log.of_type("observation"))
+    assert [(e["t"], e["child"], e["value"]) for e in seen] == [(12.0, "c1", -0.9)]
+    assert any(e["action"] == "(cheer c1)" for e in log.of_type("dispatch"))
+    assert result.summary["completed"]
