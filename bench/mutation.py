@@ -175,6 +175,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2, help="mutants run side by side")
     ap.add_argument("--mutant", action="append", help="run exactly these mutant names")
     args = ap.parse_args(argv)
+    if shutil.which("mutmut") is None:
+        print("bench/mutation.py: mutmut is not installed: pip install -e '.[mutation]'",
+              file=sys.stderr)
+        return 2
     modules = args.module or list(TESTS_FOR)
     equivalent = _equivalent()
 
