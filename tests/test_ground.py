@@ -98,3 +98,25 @@ def test_mixed_time_conditional_effect_is_refused():
     d = parse_domain(text, "g.pddl")
     with pytest.raises(GroundingError, match="different times"):
         ground(d, parse_problem(PROBLEM, "g1.pddl", d))
+
+
+def test_a_duration_read_from_a_fluent_interferes_with_writes_to_it():
+    domain = parse_domain("""(define (domain speed) (:requirements :durative-actions :fluents)
+     (:predicates (done) (fast))
+     (:functions (pace) (level))
+     (:durative-action run :parameters () :duration (= ?duration (pace))
+      :condition (at start (fast)) :effect (at end (done)))
+     (:action tune :parameters () :precondition (fast) :effect (assign (pace) 2))
+     (:action fill :parameters () :precondition (fast) :effect (increase (level) 1))
+     (:action dim :parameters () :precondition (fast) :effect (assign (level) (- 3))))""", "s.pddl")
+    problem = parse_problem("""(define (problem p) (:domain speed) (:init (fast) (= (pace) 5)
+      (= (level) 0)) (:goal (done)))""", "p.pddl", domain)
+    task = ground(domain, problem)
+    run, tune, fill, dim = (task.action_index[(n, ())] for n in ("run", "tune", "fill", "dim"))
+    pace = task.fluent_index[("pace",)]
+    assert pace in run.start.reads_fluents  # the duration is read when run starts
+    assert run.start.interferes(tune.start) and tune.start.interferes(run.start)
+    assert not run.start.interferes(fill.start)
+    # (- 3) folds to the constant -3
+    atoms, values = apply(dim.start.effect, task.init_atoms, task.init_values, 0.0)
+    assert values[task.fluent_index[("level",)]] == -3.0
