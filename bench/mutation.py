@@ -43,7 +43,8 @@ SER = "tests/test_ser_contracts.py"  # small contracts of every ser module
 TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
     "ser.vad": (["ser/vad.py"],
                 ["tests/test_vad.py", "tests/test_vad_reference.py", "tests/test_segment.py", SER]),
-    "ser.segment": (["ser/segment.py"], ["tests/test_segment.py", "tests/test_vad.py", SER]),
+    "ser.segment": (["ser/segment.py"],
+                    ["tests/test_segment.py", "tests/test_segment_properties.py", SER]),
     "ser.features": (["ser/features.py"],
                      ["tests/test_features.py", "tests/test_normalize.py", SER]),
     "ser.normalize": (["ser/normalize.py"],
