@@ -83,10 +83,10 @@ def _equivalent() -> dict[str, str]:
     return out
 
 
-def _scratch(module: str) -> Path:
+def _scratch(module: str, root: Path = SCRATCH) -> Path:
     """A fresh copy of the tree for one module, with mutmut's configuration for it."""
     paths, tests = TESTS_FOR[module]
-    work = SCRATCH / module
+    work = root / module
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
@@ -175,6 +175,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="only these modules (repeatable); the sample is then theirs alone")
     ap.add_argument("--workers", type=int, default=2, help="mutants run side by side")
     ap.add_argument("--mutant", action="append", help="run exactly these mutant names")
+    ap.add_argument("--scratch", type=Path, default=SCRATCH,
+                    help="where the per-module copies go (default .mutation/; one per run)")
     args = ap.parse_args(argv)
     if shutil.which("mutmut") is None:
         print("bench/mutation.py: mutmut is not installed: pip install -e '.[mutation]'",
@@ -184,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     equivalent = _equivalent()
 
     t0 = time.monotonic()
-    works = {m: _scratch(m) for m in modules}
+    works = {m: _scratch(m, args.scratch.resolve()) for m in modules}
     names = {m: _generate(works[m]) for m in modules}
     if args.mutant:
         chosen = {m: [n for n in names[m] if n in args.mutant] for m in modules}
