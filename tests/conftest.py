@@ -38,7 +38,7 @@ def need_extra(module: str, extra: str):
 
     Off CI it skips with the reason where the extra is not installed; in CI (env CI set) a
     missing extra fails, so a broken install step cannot turn tests into silent skips.
-    Hard dependencies (numpy, torch, soundfile, librosa...) are plain imports: never skipped.
+    Base dependencies (numpy, soundfile, matplotlib...) are plain imports: never skipped.
     """
     import importlib
 
@@ -48,4 +48,4 @@ def need_extra(module: str, extra: str):
         why = f"{module} is missing ({exc}); it comes with pip install -e '.[{extra}]'"
         if os.environ.get("CI"):
             pytest.fail(f"{why}; CI must install the extra")
-        pytest.skip(why)
+        pytest.skip(why, allow_module_level=True)

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 from ser import anchor
 from ser import features as F
@@ -87,7 +88,7 @@ def test_stream_statistics_reach_the_whole_speakers_at_the_last_utterance():
 
 def _export_pair(tmp_path, weight=0.5):
     """One network exported with an anchor fused at ``weight`` and without one."""
-    import torch
+    torch = need_extra("torch", "train")
 
     from ser.export import export
     from ser.model import MultiTaskLSTM

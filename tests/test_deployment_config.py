@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
+from conftest import need_extra
 
-from ser.runtime import ArousalModel
-from ser.train import deployed_normalization
+yaml = need_extra("yaml", "train")
+need_extra("torch", "train")
+
+from ser.runtime import ArousalModel  # noqa: E402
+from ser.train import deployed_normalization  # noqa: E402
 
 RECIPE = Path(__file__).resolve().parent.parent / "recipes" / "aggregate" / "train.yaml"
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 from ser import features as F
 
@@ -100,7 +101,7 @@ def test_noise_is_unvoiced_and_silence_quiet():
 
 
 def test_mfcc_and_centroid_agree_with_librosa():
-    import librosa
+    librosa = need_extra("librosa", "dev")
     rng = np.random.default_rng(1)
     y = (tone(180.0) + 0.02 * rng.standard_normal(SR)).astype(np.float32)
     x = F.extract(y)
@@ -112,7 +113,7 @@ def test_mfcc_and_centroid_agree_with_librosa():
 
 
 def test_pitch_tracks_yin_on_speech(corpora_root):
-    import librosa
+    librosa = need_extra("librosa", "dev")
     import soundfile as sf
     y, sr = sf.read(corpora_root / "ravdess/Actor_01/03-01-05-02-01-01-01.flac", dtype="float32")
     x = F.extract(y)

@@ -6,14 +6,16 @@ import json
 
 import numpy as np
 import pytest
-import torch
+from conftest import need_extra
 
-from ser import features as F
-from ser.errors import InputError
+torch = need_extra("torch", "train")
+
+from ser import features as F  # noqa: E402
+from ser.errors import InputError  # noqa: E402
 from ser.export import export  # noqa: E402
 from ser.model import MultiTaskLSTM  # noqa: E402
-from ser.normalize import Stats
-from ser.runtime import DEFAULT_MODEL, ArousalModel, decimate, prepare
+from ser.normalize import Stats  # noqa: E402
+from ser.runtime import DEFAULT_MODEL, ArousalModel, decimate, prepare  # noqa: E402
 
 D = F.N_FEATURES
 

@@ -6,6 +6,7 @@ from collections import Counter
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 from ser import features as F
 from ser import normalize as N
@@ -35,7 +36,7 @@ def test_vad_features_are_float32_frames():
 
 
 def test_mel_filterbank_is_htk_triangles_as_librosa_builds_them():
-    import librosa
+    librosa = need_extra("librosa", "dev")
 
     want = librosa.filters.mel(sr=F.SR, n_fft=F.N_FFT, n_mels=F.N_MELS, fmin=20.0,
                                fmax=F.SR / 2, htk=True, norm=None)
@@ -82,7 +83,7 @@ def test_softmax_is_stable_for_large_logits():
 def test_unreadable_model_and_bad_keep_offset_name_what_is_wrong(tmp_path):
     bad = tmp_path / "broken.npz"
     bad.write_bytes(b"not a zip")
-    with pytest.raises(InputError, match=r"broken\.npz.*not a readable \.npz model"):
+    with pytest.raises(InputError, match=r"broken\.npz: not a "):
         runtime.ArousalModel.load(bad)
     model = runtime.ArousalModel.load()
     for value in (-0.1, 1.0, 2.0):

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
 
@@ -71,7 +72,7 @@ def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
 
 def test_answer_picks_the_member_kind(tmp_path):
     """On a model of both kinds, `answer` forces one kind; `auto` follows the frames heard."""
-    import torch
+    torch = need_extra("torch", "train")
 
     from ser.export import export
     from ser.model import MultiTaskLSTM

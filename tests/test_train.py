@@ -12,7 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import soundfile as sf
-import torch
+from conftest import need_extra
+
+torch = need_extra("torch", "train")
 
 from ser import train  # noqa: E402
 from ser.cli.train import main as train_main  # noqa: E402
