@@ -92,6 +92,13 @@ def test_social_domain_roundtrip():
     ("(:predicates (p))((:action))", (7, 19), "expected a keyword, found a list"),
     ("(:predicates (p))(:action a :parameters ((?x)) :precondition (p) :effect (p))", (7, 42),
      "expected a name, found a list"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (= 5 ?duration) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 66),
+     "a duration constraint must start with ?duration"),
+    ("(:predicates (p ?x))(:action a :parameters (?y) :precondition (p (q)) :effect (p ?y))",
+     (7, 66),
+     "expected a term, found a list"),
+    ("(:predicates (p)) oops", (7, 19), "expected a section, found 'oops'"),
 ])
 def test_errors_carry_line_and_column(bad, where, words):
     text = "(define (domain d)\n (:requirements :strips :typing)\n (:types child)\n\n\n\n" + bad + ")"

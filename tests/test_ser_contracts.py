@@ -133,3 +133,30 @@ def test_recorded_observations_of_another_sensor_reach_the_loop(tmp_path):
     assert [(e["t"], e["child"], e["value"]) for e in seen] == [(12.0, "c1", -0.9)]
     assert any(e["action"] == "(cheer c1)" for e in log.of_type("dispatch"))
     assert result.summary["completed"]
+
+
+def test_digital_silence_gives_the_same_vad_features_in_every_frame():
+    # a stationary input: every running statistic (means over the last frames included)
+    # must already agree with the steady state in the first frame
+    x = vad.features(np.zeros(48000, np.float32))
+    assert np.array_equal(x, np.repeat(x[:1], len(x), axis=0))
+    assert x[0, list(vad.FEATURE_NAMES).index("above_mean")] == 0.0
+
+
+def test_halfband_filter_passes_speech_and_stops_above_the_new_nyquist():
+    h = F._halfband()
+
+    def gain(f):
+        return abs(np.sum(h * np.exp(-2j * np.pi * f * np.arange(len(h)) / F.SR)))
+
+    assert len(h) == 11 and h.dtype == np.float32 and np.allclose(h, h[::-1])
+    assert h.sum() == pytest.approx(1.0, abs=1e-6)
+    assert gain(1000) > 0.95 and gain(6000) < 0.02 and gain(7000) < 0.02
+
+
+def test_file_summary_shares_of_an_even_split():
+    from ser.recognize import FileResult, UtteranceResult
+
+    r = FileResult("x.wav", 9.0, [UtteranceResult(2 * i, 2 * i + 1, a, p) for i, (a, p) in
+                                  enumerate([("high", 0.9), ("high", 0.8), ("low", 0.1), ("low", 0.3)])])
+    assert r.summary() == {"utterances": 4, "high_pct": 50.0, "low_pct": 50.0}
