@@ -160,3 +160,20 @@ def test_file_summary_shares_of_an_even_split():
     r = FileResult("x.wav", 9.0, [UtteranceResult(2 * i, 2 * i + 1, a, p) for i, (a, p) in
                                   enumerate([("high", 0.9), ("high", 0.8), ("low", 0.1), ("low", 0.3)])])
     assert r.summary() == {"utterances": 4, "high_pct": 50.0, "low_pct": 50.0}
+
+
+def test_feature_cache_names_a_bad_file_once_and_counts_files(tmp_path, capsys):
+    import soundfile as sf
+
+    good, bad = tmp_path / "good.wav", tmp_path / "bad.wav"
+    sf.write(good, np.random.default_rng(5).normal(0, 0.1, 8000).astype(np.float32), 16000)
+    bad.write_bytes(b"RIFF not really")
+    cache = F.FeatureCache(tmp_path / "cache")
+    feats, errors = cache.get([good, bad], progress=True)
+    assert feats[0].dtype == np.float32 and feats[1] is None and errors[0] is None
+    assert errors[1].startswith(str(bad)) and errors[1].count(str(bad)) == 1
+    assert " ?file/s]" in capsys.readouterr().err  # the progress bar counts files
+    again, errors_again = cache.get([good, bad])  # from the cache file: the same
+    assert np.array_equal(again[0], feats[0]) and errors_again == errors
+    empty, _ = F.FeatureCache(tmp_path / "c2").get([bad])
+    assert empty == [None]
