@@ -177,3 +177,55 @@ def test_feature_cache_names_a_bad_file_once_and_counts_files(tmp_path, capsys):
     assert np.array_equal(again[0], feats[0]) and errors_again == errors
     empty, _ = F.FeatureCache(tmp_path / "c2").get([bad])
     assert empty == [None]
+
+
+def test_prior_pseudo_frames_pool_like_real_frames():
+    # shrinking towards a prior by k pseudo-frames = pooling with k frames of the prior's
+    # mean and variance: pooled mean and pooled second moment, worked out here
+    rng = np.random.default_rng(6)
+    x = rng.normal(1.0, 2.0, size=(300, 2))
+    prior = N.Stats(np.array([-1.0, 4.0]), np.array([0.5, 3.0]), 1e4)
+    r = N.RunningStats(2)
+    r.update(x, active_only=False)
+    k = 200.0
+    got = r.stats(prior, k)
+    mean = (x.sum(0) + k * prior.mean) / (len(x) + k)
+    second = ((x**2).sum(0) + k * (prior.std**2 + prior.mean**2)) / (len(x) + k)
+    assert np.allclose(got.mean, mean) and np.allclose(got.std, np.sqrt(second - mean**2))
+    assert got.count == len(x)
+
+
+def test_functionals_of_an_empty_utterance_are_zeros_and_session_groups_match_one_to_one():
+    assert np.array_equal(N.functionals(np.zeros((0, 3), np.float32)), np.zeros(15))
+    rng = np.random.default_rng(7)
+    feats = [rng.normal(size=(50, 2)) for _ in range(3)]
+    prior = N.Stats(np.zeros(2), np.ones(2), 1e4)
+    table = N.fit_session_groups(feats, ["a", "b", "b"], ["s", "s", "s"], prior, 10.0)
+    assert sorted(table) == ["a", "b"]
+    with pytest.raises(ValueError):
+        N.fit_session_groups(feats, ["a", "b"], ["s", "s", "s"], prior, 10.0)
+
+
+def test_model_errors_say_exactly_what_is_wrong(tmp_path):
+    import json
+    import zipfile
+
+    bad = tmp_path / "broken.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(InputError, match=r"broken\.npz: not a model file: not a \.npz archive$"):
+        runtime.ArousalModel.load(bad)
+    with pytest.raises(InputError, match=r"^keep_offset: must be at least 0 and below 1, not 2$"):
+        runtime.ArousalModel.load().set_keep_offset(2.0)
+    # an anchor weight outside [0, 1] in the model file
+    heavy = tmp_path / "heavy.npz"
+    with zipfile.ZipFile(runtime.DEFAULT_MODEL) as z:
+        arrays = {n[:-4]: np.load(z.open(n), allow_pickle=False) for n in z.namelist()}
+    config = json.loads(str(arrays["config"]))
+    if not config.get("anchor"):
+        pytest.skip("the shipped model has no anchor")
+    config["anchor"]["weight"] = 1.5
+    arrays["config"] = np.array(json.dumps(config))
+    np.savez(heavy, **arrays)
+    with pytest.raises(InputError, match=r"heavy\.npz: model file is incomplete or inconsistent "
+                                         r"\(anchor\.weight must be in \[0, 1\]\)$"):
+        runtime.ArousalModel.load(heavy)
