@@ -40,6 +40,7 @@ EQUIVALENT = REPO / "bench" / "mutation_equivalent.md"
 
 # module -> (files mutmut mutates, fast test files that cover it)
 SER = "tests/test_ser_contracts.py"  # small contracts of every ser module
+FEATURES = "tests/test_planner_features.py"  # ADL, timed literals, continuous change
 TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
     "ser.vad": (["ser/vad.py"],
                 ["tests/test_vad.py", "tests/test_vad_reference.py", "tests/test_segment.py", SER]),
@@ -52,12 +53,16 @@ TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
     "ser.runtime": (["ser/runtime.py"], ["tests/test_runtime.py", SER]),
     "ser.recognize": (["ser/recognize.py"], ["tests/test_recognize.py", SER]),
     "ser.hookup": (["ser/hookup.py"], ["tests/test_hookup.py", SER]),
-    "planner.pddl": (["planner/pddl/*.py"], ["tests/test_pddl_parser.py", "tests/test_ground.py"]),
-    "planner.ground": (["planner/ground.py"], ["tests/test_ground.py", "tests/test_search.py"]),
+    "planner.pddl": (["planner/pddl/*.py"],
+                     ["tests/test_pddl_parser.py", "tests/test_ground.py", FEATURES]),
+    "planner.ground": (["planner/ground.py"],
+                       ["tests/test_ground.py", "tests/test_search.py", "tests/test_schedule.py",
+                        FEATURES]),
     "planner.search": (["planner/search/*.py"],
-                       ["tests/test_search.py", "tests/test_heuristic.py", "tests/test_schedule.py"]),
+                       ["tests/test_search.py", "tests/test_heuristic.py", "tests/test_schedule.py",
+                        "tests/test_squirrel_domain.py", FEATURES]),
     "planner.validate": (["planner/validate.py"],
-                         ["tests/test_validate.py", "tests/test_squirrel_domain.py"]),
+                         ["tests/test_validate.py", "tests/test_squirrel_domain.py", FEATURES]),
     "planner.loop": (["planner/loop/*.py"], ["tests/test_loop.py", "tests/test_hookup.py"]),
 }
 # slow tests that pin nothing the fast ones miss (a librosa cross-check of 25 s)
