@@ -108,6 +108,48 @@ def test_errors_carry_line_and_column(bad, where, words):
     assert str(e.value) == f"bad.pddl:{where[0]}:{where[1]}: {words}"
 
 
+FLUENT_HEAD = ("(define (domain d)\n (:requirements :strips :typing :durative-actions :fluents "
+               ":duration-inequalities :continuous-effects)\n (:types child)\n\n\n\n")
+
+
+@pytest.mark.parametrize("bad, where, words", [
+    ("(:predicates (p))(:action a :parameters () (p))", (7, 44),
+     "expected an action keyword, found a list"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (at begin (= ?duration 1)) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 63),
+     "expected (at start DURATION-CONSTRAINT) or (at end ...)"),
+    ("(:functions f)", (7, 13), "expected (FUNCTION ?args), found 'f'"),
+    ("(:predicates p)", (7, 14), "expected (PREDICATE ?args), found 'p'"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (not (p) (p)))",
+     (7, 70), "'not' takes one argument"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (increase 5 1))",
+     (7, 70), "'increase' must change a fluent"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (forall (?x)))",
+     (7, 70), "expected (forall (VARS) EFFECT)"),
+    ("(:predicates (p))(:action a :parameters (?x) :precondition (> ?x 1) :effect (p))", (7, 63),
+     "variable '?x' used as a number (object fluents are not supported)"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters (?x) :precondition (> (f ?x) 1) "
+     ":effect (p))", (7, 79), "function 'f' takes 0 arguments, got 1"),
+    ("(:predicates (p))(:functions (f))(:durative-action a :parameters () :duration (= ?duration 1) "
+     ":condition (at start (p)) :effect (increase (f) (* #t #t)))", (7, 143),
+     "unsupported feature: continuous change other than #t, (* #t E) or (* E #t)"),
+    ("(:predicates (p))(:action a :parameters () :precondition (imply (p) (p) (p)) :effect (p))",
+     (7, 58), "'imply' takes two arguments"),
+])
+def test_more_errors_carry_line_and_column(bad, where, words):
+    with pytest.raises(PDDLError) as e:
+        parse_domain(FLUENT_HEAD + bad + ")", "bad.pddl")
+    assert str(e.value) == f"bad.pddl:{where[0]}:{where[1]}: {words}"
+
+
+def test_duration_constraints_at_start_and_at_end():
+    d = parse_domain(FLUENT_HEAD + "(:predicates (p))(:durative-action a :parameters () :duration "
+                     "(and (at end (<= ?duration 3)) (>= ?duration 1)) :condition (at start (p)) "
+                     ":effect (at end (p))))", "d.pddl")
+    assert d.action("a").duration == (ast.DurationConstraint("<=", ast.Number(3.0), "end"),
+                                      ast.DurationConstraint(">=", ast.Number(1.0), "start"))
+
+
 def test_comments_and_bare_fluents():
     # a comment on the last line, with no newline after it, ends the text cleanly
     d = parse_domain("(define (domain d) (:requirements :fluents) (:predicates (p))\n"
