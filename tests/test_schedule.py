@@ -110,3 +110,64 @@ def test_plans_of_the_search_pass_the_independent_validator(lock):
     result = validate(d, p, found)
     assert result.valid, result.failure
     assert result.makespan == pytest.approx(found.makespan) == pytest.approx(4.0)
+
+
+def test_best_first_search_is_reproducible_and_proves_a_bound_unreachable():
+    import time
+
+    from test_search import WATCH, WATCH_PROBLEM
+
+    from planner.search.search import Searcher, _extract, _root
+
+    def eager(task, bound=float("inf")):
+        s = Searcher(task)
+        root, _ = _root(task, None)
+        goal, exhausted = s.eager(root, time.monotonic() + 20, bound=bound)
+        return goal, exhausted, (s.expanded, s.evaluated, s.generated)
+
+    goal, exhausted, counts = eager(_task())
+    # the same problem, the same nodes: ties broken by insertion order, queues alternated
+    assert goal.time == pytest.approx(95.008) and not exhausted and counts == (16, 61, 79)
+    assert len(_extract(goal)) == 16
+    lock = ground(parse_domain(LOCK, "l.pddl"),
+                  parse_problem(LOCK_PROBLEM, "p.pddl", parse_domain(LOCK, "l.pddl")))
+    goal, exhausted, counts = eager(lock)
+    assert goal.time == pytest.approx(4.0) and counts == (4, 10, 10)
+    # nothing ends before 4 - 1 ms: the bounded search runs out of nodes and says so
+    goal, exhausted, counts = eager(lock, bound=4.0 - 0.001)
+    assert goal is None and exhausted and counts == (1, 5, 4)
+    d = parse_domain(WATCH, "w.pddl")
+    watch = ground(d, parse_problem(WATCH_PROBLEM, "p.pddl", d))
+    goal, exhausted, counts = eager(watch)
+    assert goal.time == pytest.approx(10.001) and counts == (4, 8, 14)
+
+
+def test_check_uses_the_given_state_and_running_invariants():
+    from test_search import WATCH, WATCH_PROBLEM
+
+    d = parse_domain(WATCH, "w.pddl")
+    watch = ground(d, parse_problem(WATCH_PROBLEM, "p.pddl", d))
+    look = watch.action_index[("look", ("w1",))].index
+    go = watch.action_index[("go", ("w1", "w2"))].index
+    overlap = [Happening("start", look, 0.0, 5.0), Happening("start", go, 0.001, 5.0),
+               Happening("end", look, 5.0, 5.0), Happening("end", go, 5.001, 5.0)]
+    failure = check(watch, overlap)
+    assert failure is not None and "(look w1) over-all condition broken at 0.001" in failure
+    # the mini squirrel from a state where both children are content needs no comfort
+    task = _task()
+    found = plan(task, time_limit=10)
+    seq = [h for h in happenings_of(task, found) if task.actions[h.action].name != "comfort"]
+    seq = compress(task, seq)
+    values = tuple(0.9 for _ in task.fluents)  # pleasure c1, c2
+    assert check(task, seq, task.init_atoms, values) is None
+    assert check(task, seq) is not None  # from the initial state c2 is below 0
+
+
+def test_compress_moves_a_lone_step_to_now():
+    domain = parse_domain("""(define (domain one) (:predicates (lit))
+     (:action light :parameters () :precondition (not (lit)) :effect (lit)))""", "one.pddl")
+    task = ground(domain, parse_problem("(define (problem p) (:domain one) (:init) (:goal (lit)))",
+                                        "p.pddl", domain))
+    light = task.action_index[("light", ())].index
+    assert compress(task, [Happening("inst", light, 5.0, 0.0)]) == [Happening("inst", light, 0.0, 0.0)]
+    assert compress(task, [Happening("inst", light, 5.0, 0.0)], now=1.5)[0].time == 1.5
