@@ -229,3 +229,35 @@ def test_model_errors_say_exactly_what_is_wrong(tmp_path):
     with pytest.raises(InputError, match=r"heavy\.npz: model file is incomplete or inconsistent "
                                          r"\(anchor\.weight must be in \[0, 1\]\)$"):
         runtime.ArousalModel.load(heavy)
+
+
+def test_session_inputs_are_checked_against_the_problem(tmp_path):
+    from ser.hookup import build_model, default_files, run_session
+
+    model = build_model(*default_files(), time_limit=2.0)
+    with pytest.raises(InputError, match=r"^c9: not a child of the problem \(children: c1, c2, c3\)$"):
+        run_session(model, {"c9": str(tmp_path / "x.wav")}, speed=0)
+    with pytest.raises(InputError, match=r"^--fail: 'fly' is not an action of the domain \(actions: "
+                                         r"accommodate-distress, .*, move, pickup, tidy\)$"):
+        run_session(model, {}, speed=0, failures=["fly@3"])
+
+
+def test_a_microphone_file_is_read_one_loop_tick_at_a_time(tmp_path):
+    import soundfile as sf
+    from test_hookup import SR, FakeRecognizer, session
+    from test_loop import ToyModel
+
+    from planner.loop import EventLog, LoopConfig
+    from ser.hookup import run_session
+
+    mic = tmp_path / "c1.wav"
+    sf.write(mic, session("HH"), SR, subtype="FLOAT")
+    times = []
+    for tick in (0.1, 0.25):
+        log = EventLog()
+        run_session(ToyModel(), {"c1": str(mic)}, speed=0, log=log, recognizer=FakeRecognizer(),
+                    config=LoopConfig(tick=tick))
+        times.append([e["t"] for e in log.of_type("observation")])
+    # the burst 0-2 s closes after 0.5 s of silence, at 2.5 s of audio: loop time follows the
+    # audio whatever the tick (one tick of audio per tick of the loop)
+    assert times[0][:2] == pytest.approx([2.5, 5.5]) and times[1][:2] == pytest.approx([2.5, 5.5])
