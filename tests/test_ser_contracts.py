@@ -252,12 +252,13 @@ def test_a_microphone_file_is_read_one_loop_tick_at_a_time(tmp_path):
 
     mic = tmp_path / "c1.wav"
     sf.write(mic, session("HH"), SR, subtype="FLOAT")
-    times = []
-    for tick in (0.1, 0.25):
+    seen = []
+    for tick in (0.1, 0.3):
         log = EventLog()
         run_session(ToyModel(), {"c1": str(mic)}, speed=0, log=log, recognizer=FakeRecognizer(),
                     config=LoopConfig(tick=tick))
-        times.append([e["t"] for e in log.of_type("observation")])
-    # the burst 0-2 s closes after 0.5 s of silence, at 2.5 s of audio: loop time follows the
-    # audio whatever the tick (one tick of audio per tick of the loop)
-    assert times[0][:2] == pytest.approx([2.5, 5.5]) and times[1][:2] == pytest.approx([2.5, 5.5])
+        seen.append([round(x, 6) for e in log.of_type("observation") for x in (e["t"], e["end"])][:4])
+    # bursts 0-2 s and 3-5 s, each closed after 0.5 s of silence; the stand-in recogniser
+    # sees audio in chunks of one tick, so with 0.3 s chunks a burst ends at a chunk edge
+    assert seen[0] == pytest.approx([2.5, 2.0, 5.5, 5.0])  # (t, end) of each observation
+    assert seen[1] == pytest.approx([2.7, 2.1, 5.7, 5.1])
