@@ -410,3 +410,34 @@ def test_comments_after_a_step_are_ignored():
     steps = read_plan("1.0: (on a) ; lights; on\n; nothing\n2.5: (add a)\n")
     assert [(s.time, s.name, s.args) for s in steps] == [(1.0, "on", ("a",)), (2.5, "add", ("a",))]
     assert validate(*_reads(), "1.0: (on a) ; lights\n").valid
+
+
+ADL = """(define (domain adl) (:requirements :adl)
+(:predicates (p ?x) (q ?x) (r))
+(:action a :parameters (?x) :precondition (or (p ?x) (q ?x)) :effect (r))
+(:action b :parameters (?x) :precondition (imply (p ?x) (q ?x)) :effect (r)))
+"""
+
+
+def test_disjunctions_and_implications_are_judged_and_explained():
+    domain = parse_domain(ADL, "adl.pddl")
+    problem = parse_problem("""(define (problem x) (:domain adl) (:objects o1 o2)
+      (:init (p o1) (q o1) (p o2)) (:goal (r)))""", "p.pddl", domain)
+    for plan in ("1.0: (a o1)\n", "1.0: (a o2)\n", "1.0: (b o1)\n"):
+        assert validate(domain, problem, plan).valid, plan
+    result = validate(domain, problem, "1.0: (b o2)\n")
+    assert (result.kind, result.failure) == (
+        "condition", "1.000: (b o2): precondition (imply (p o2) (q o2)) is false")
+    empty = parse_problem("""(define (problem x) (:domain adl) (:objects o1 o2) (:init (q o2))
+      (:goal (r)))""", "p.pddl", domain)
+    assert validate(domain, empty, "1.0: (a o1)\n").failure == (
+        "1.000: (a o1): precondition (or (p o1) (q o1)) is false")
+
+
+def test_the_command_documents_its_tolerance_and_exit_status(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "VAL's -t: slack of durations; events within tolerance/10 are simultaneous" in out
+    assert "exit status: 0 valid, 1 invalid, 2 bad input, 130 interrupted" in out
