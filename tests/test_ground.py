@@ -138,3 +138,12 @@ def test_a_duration_read_from_a_fluent_interferes_with_writes_to_it():
     # (- 3) folds to the constant -3
     atoms, values = apply(dim.start.effect, task.init_atoms, task.init_values, 0.0)
     assert values[task.fluent_index[("level",)]] == -3.0
+
+
+def test_an_empty_goal_grounds_to_an_empty_condition():
+    d = parse_domain("""(define (domain one) (:predicates (lit))
+     (:action light :parameters () :precondition (not (lit)) :effect (lit)))""", "one.pddl")
+    task = ground(d, parse_problem("(define (problem p) (:domain one) (:init) (:goal (and)))",
+                                   "p.pddl", d))
+    assert (task.goal.pos, task.goal.neg, task.goal.num) == (frozenset(), frozenset(), ())
+    assert task.goal.test(task.init_atoms, task.init_values)
