@@ -109,3 +109,22 @@ def test_numeric_threat_and_comfort_in_the_mini_squirrel():
                                      "pickup kenny t1 w1", "tidy kenny t1 boxw"]
     assert h_ff == pytest.approx(5 + 1 / 3) and h_time == pytest.approx(20.001)
     assert not running_needed
+
+
+FILL = """(define (domain fill) (:requirements :fluents :durative-actions)
+ (:predicates (done)) (:functions (level) (cap))
+ (:durative-action fill :parameters () :duration (= ?duration 2)
+  :condition (at start (< (level) (cap))) :effect (at end (increase (level) 1)))
+ (:action finish :parameters () :precondition (>= (level) {n}) :effect (done)))"""
+
+
+@pytest.mark.parametrize("n, h_ff, h_time", [(1, 2.0, 2.0), (3, 4.0, 6.0), (5, 6.0, 10.0),
+                                             (39, 40.0, 78.0), (41, INF, INF)])
+def test_numeric_effects_repeat_until_a_condition_is_reached_up_to_the_cap(n, h_ff, h_time):
+    # n fills of +1 (2 s each, one after the other in relaxed time) then finish; more than
+    # MAX_REPEATS (40) repeats counts as a dead end
+    task = _ground(FILL.format(n=n), """(define (problem p) (:domain fill)
+      (:init (= (level) 0) (= (cap) 1000)) (:goal (done)))""")
+    got = RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])
+    assert got[:2] == (h_ff, h_time)
+    assert _names(task, got[4]) == (["fill ", "finish "] if h_ff < INF else [])
