@@ -52,7 +52,7 @@ def test_functionals_summarise_the_active_frames():
 
 
 def test_anchor_learns_arousal_relative_to_each_speaker():
-    pytest.importorskip("sklearn", reason="fitting the anchor needs the [train] extra")
+    need_extra("sklearn", "train")  # fitting the anchor
     xs, spk, y = _corpus(0)
     fitted = anchor.fit(xs, spk, y)
     assert fitted.w.shape == (5 * D,) and fitted.prior.count == len(xs)
@@ -67,7 +67,7 @@ def test_anchor_learns_arousal_relative_to_each_speaker():
 
 
 def test_stream_statistics_reach_the_whole_speakers_at_the_last_utterance():
-    pytest.importorskip("sklearn", reason="fitting the anchor needs the [train] extra")
+    need_extra("sklearn", "train")  # fitting the anchor
     xs, spk, _ = _corpus(2, speakers=1, per=7)
     fitted = anchor.fit(*_corpus(3))
     frames = Stats(np.zeros(D), np.ones(D), 1e4)

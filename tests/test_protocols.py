@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import need_extra
 
 REPO = Path(__file__).resolve().parent.parent
 _spec = importlib.util.spec_from_file_location("protocols", REPO / "recipes" / "protocols.py")
@@ -131,7 +132,7 @@ def test_answer_both_averages_the_file_members_in(tmp_path, monkeypatch):
 
 
 def test_session_inputs_keep_part_of_each_test_speakers_offset():
-    pytest.importorskip("torch", reason="ser.train needs the [train] extra")
+    need_extra("torch", "train")  # ser.train
     import numpy as np
 
     from ser import features as F
@@ -161,7 +162,7 @@ def test_session_inputs_keep_part_of_each_test_speakers_offset():
 
 
 def test_stream_functionals_reach_whole_speaker_statistics_at_the_last_utterance():
-    pytest.importorskip("sklearn", reason="fitting the anchor needs the [train] extra")
+    need_extra("sklearn", "train")  # fitting the anchor
     import numpy as np
 
     from ser import anchor
