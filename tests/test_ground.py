@@ -147,3 +147,49 @@ def test_an_empty_goal_grounds_to_an_empty_condition():
                                    "p.pddl", d))
     assert (task.goal.pos, task.goal.neg, task.goal.num) == (frozenset(), frozenset(), ())
     assert task.goal.test(task.init_atoms, task.init_values)
+
+
+ADL_G = """(define (domain g4) (:requirements :adl :durative-actions :fluents)
+ (:constants k)
+ (:predicates (p ?x) (q) (lit ?x))
+ (:functions (f))
+ (:action a :parameters () :precondition (or (p k) (q)) :effect (lit k))
+ (:action b :parameters () :precondition (not (and (p k) (q))) :effect (q))
+ (:action c :parameters () :precondition (forall (?y) (p ?y)) :effect (q))
+ (:durative-action w :parameters () :duration (= ?duration 2) :condition (over all (> (f) 0))
+  :effect (at end (q)))
+ (:action set :parameters () :precondition (q) :effect (assign (f) 1)))"""
+ADL_P = """(define (problem x) (:domain g4) (:objects o) (:init (p k) (= (f) 1))
+ (:goal (lit k)))"""
+
+
+def test_static_folding_of_or_not_and_forall_and_constants_in_effects():
+    d = parse_domain(ADL_G, "g4.pddl")
+    task = ground(d, parse_problem(ADL_P, "p.pddl", d))
+    # (p k) holds and never changes: a's (or (p k) (q)) is true; b's (not (and (p k) (q)))
+    # is (not (q)); c's (forall (?y) (p ?y)) is false, since (p o) is: c is pruned
+    assert [x.name for x in task.actions] == ["a", "b", "w", "set"]
+    a, b = task.action_index[("a", ())], task.action_index[("b", ())]
+    q, lit_k = task.atom_index[("q",)], task.atom_index[("lit", "k")]
+    assert (a.start.condition.pos, a.start.condition.neg, a.start.condition.formula) == (
+        frozenset(), frozenset(), None)
+    assert b.start.condition.neg == frozenset({q}) and not b.start.condition.pos
+    assert a.start.effect.add == frozenset({lit_k})
+
+
+def test_an_over_all_read_interferes_at_both_ends():
+    d = parse_domain(ADL_G, "g4.pddl")
+    task = ground(d, parse_problem(ADL_P, "p.pddl", d))
+    w, s = task.action_index[("w", ())], task.action_index[("set", ())]
+    f = task.fluent_index[("f",)]
+    assert f in w.start.reads_fluents and f in w.end.reads_fluents
+    assert w.start.interferes(s.start) and w.end.interferes(s.start)
+
+
+def test_a_conditional_effect_before_its_condition_is_refused_by_name():
+    text = ADL_G.replace(":effect (at end (q)))", ":effect (when (at end (q)) (at start (lit k))))")
+    d = parse_domain(text, "g4.pddl")
+    with pytest.raises(GroundingError) as e:
+        ground(d, parse_problem(ADL_P, "p.pddl", d))
+    assert str(e.value) == ("g4.pddl:8: action 'w': conditional effect with an 'over all' "
+                            "condition, or whose condition comes after its effect, is not supported")

@@ -579,6 +579,7 @@ def test_half_heard_utterances_are_logged_with_their_value_but_not_acted_on():
     loop.run()
     last = [e for e in types(log, "observation") if e.get("acted_on") is False]
     assert len(last) == 1 and last[0]["value"] == -0.5 and last[0]["confidence"] == 0.4
+    assert last[0]["fluent"] == "arousal" and last[0]["child"] == "c1"
 
 
 def test_replanner_reports_the_cpu_time_of_the_planner_call(monkeypatch):

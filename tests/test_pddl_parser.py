@@ -135,6 +135,8 @@ FLUENT_HEAD = ("(define (domain d)\n (:requirements :strips :typing :durative-ac
      "unsupported feature: continuous change other than #t, (* #t E) or (* E #t)"),
     ("(:predicates (p))(:action a :parameters () :precondition (imply (p) (p) (p)) :effect (p))",
      (7, 58), "'imply' takes two arguments"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f)) "
+     ":effect (p))", (7, 74), "'>' takes two arguments"),
 ])
 def test_more_errors_carry_line_and_column(bad, where, words):
     with pytest.raises(PDDLError) as e:

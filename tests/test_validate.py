@@ -441,3 +441,25 @@ def test_the_command_documents_its_tolerance_and_exit_status(capsys):
     out = " ".join(capsys.readouterr().out.split())
     assert "VAL's -t: slack of durations; events within tolerance/10 are simultaneous" in out
     assert "exit status: 0 valid, 1 invalid, 2 bad input, 130 interrupted" in out
+
+
+TOTAL = """(define (domain tt) (:requirements :fluents :adl)
+(:predicates (p ?x) (r) (s)) (:functions (f) (g))
+(:action m :parameters (?x) :precondition (imply (p ?x) (> (f) 0)) :effect (s))
+(:action w :parameters () :precondition (r) :effect (assign (f) 2))
+(:action t :parameters () :precondition (r) :effect (increase (g) (total-time))))
+"""
+
+
+def test_reads_inside_an_implication_and_total_time_outside_the_metric():
+    d = parse_domain(TOTAL, "tt.pddl")
+    p = parse_problem("""(define (problem x) (:domain tt) (:objects o)
+      (:init (p o) (r) (= (f) 1) (= (g) 0)) (:goal (r)))""", "p.pddl", d)
+    assert validate(d, p, "1.0: (w)\n1.0: (m o)\n").failure == (
+        "1.000: (w) and 1.000: (m o) interfere at 1.000: the first changes (f), which the second reads")
+    assert validate(d, p, "1.0: (t)\n").failure == (
+        "1.000: (t): effect (increase (g) (total-time)) uses an undefined value "
+        "((total-time) outside the metric)")
+    # an instantaneous step whose precondition is false
+    assert validate(*_reads(), "1.0: (on a)\n2.0: (dark b)\n").failure == (
+        "2.000: (dark b): precondition (not (lit)) is false")
