@@ -620,3 +620,26 @@ def test_continuous_variant_runs_in_the_loop_and_ends_before_the_session(tmp_pat
     # continuous change is believed at each action's end: pleasure fell during the first move
     first_end = types(log, "action_end")[0]
     assert first_end["changed"] and any(k.startswith("pleasure") for k in first_end["changed"])
+
+
+def test_a_log_on_the_callers_stream_leaves_it_open():
+    import io
+
+    stream = io.StringIO()
+    log = EventLog(stream=stream)
+    log.emit(1.0, "note", text="hi")
+    log.close()
+    assert not stream.closed and json.loads(stream.getvalue())["type"] == "note"
+
+
+def test_the_pddl_model_reports_a_proof_of_no_plan_as_unsolvable(tmp_path):
+    from planner.loop.pddl_model import PddlModel
+
+    domain, problem = tmp_path / "d.pddl", tmp_path / "p.pddl"
+    domain.write_text("""(define (domain lamp) (:predicates (lit) (wired))
+     (:action light :parameters () :precondition (wired) :effect (lit)))""")
+    problem.write_text("(define (problem p) (:domain lamp) (:init) (:goal (lit)))")
+    model = PddlModel.from_files(str(domain), str(problem))
+    with pytest.raises(NoPlan) as e:
+        model.plan(model.initial_state(), [], model.goal(), 0.0)
+    assert e.value.reason == "unsolvable"
