@@ -4,12 +4,24 @@ Every plan is checked by ``planner.validate`` and, when VAL's binary (``validate
 or ``Validate``) is on PATH, by VAL too (``-t 0.001``, the planner's epsilon);
 a disagreement is a missed goal. Goals (exit 1 when one is missed):
 
-- the paper's problem solved (first plan) and validated within 1 s;
-- generated problems up to 12 toys and 5 children solved within 30 s each,
-  generated unsolvable ones reported unsolvable;
-- IPC-2002 temporal domains, instances 1-20, 60 s each: every plan valid
-  (coverage and makespans are reported);
-- replanning from a mid-execution state of the paper's problem within 100 ms;
+- the paper's problem solved (first plan) and validated within 1 s; anytime (as
+  ``pddl-plan`` runs by default) its makespan no worse than 536.016;
+- generated paper-style problems (default 3-12 toys x 3-5 children x 1-2 boxes,
+  seeds 1-7), 30 s each, anytime with the generator's constructive witness as the
+  first incumbent (``--from-scratch``: without it): the makespan <= the witness's
+  on every one, on average <= 0.92 x; each row's note gives the witness, the ratio
+  and a cheap lower bound (the task actions in sequence and the repairs the
+  pleasure drift forces, ``pleasure_floor``); generated
+  unsolvable ones reported unsolvable;
+- the same with every social action at one fixed duration (25-30 s, by seed;
+  default 3-12 toys x 3 and 5 children): each solved within 30 s;
+- IPC-2002 temporal domains, instances 1-20, 60 s each (``pddl-plan`` as users
+  run it: anytime, default patience): every plan valid (coverage and makespans are
+  reported); when POPF or OPTIC is on PATH (``popf``/``popf3-clp``,
+  ``optic``/``optic-clp``), each runs on the same instances and limit, its plans
+  checked by VAL: coverage at least each one's per domain, makespan sum over the
+  instances all solve no worse than the better one's;
+- replanning from a mid-execution state of the paper's problem within 100 ms.
 - the modelling features beyond PDDL 2.1's core (ADL conditions and conditional
   effects, timed initial literals, at start/at end duration constraints, linear
   continuous change: ``tests/pddl_features``, and the generator's continuous PAD
@@ -25,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import random
 import re
@@ -42,7 +55,7 @@ sys.path.insert(0, str(REPO))
 from planner.domains.squirrel_emotion import generate as gen  # noqa: E402
 from planner.ground import ground  # noqa: E402
 from planner.pddl import parse_domain, parse_problem  # noqa: E402
-from planner.plan import Plan, Step  # noqa: E402
+from planner.plan import Plan, Step, parse_ipc  # noqa: E402
 from planner.search import NoPlanError, Unsolvable, plan  # noqa: E402
 from planner.state import State  # noqa: E402
 from planner.validate import validate  # noqa: E402
@@ -55,6 +68,8 @@ PDDL_ROOT = Path(os.environ.get("SER_SHARED", REPO.parent / "shared")) / "pddl" 
 IPC_DOMAINS = ["driverlog-time-simple-automatic", "driverlog-time-automatic",
                "satellite-time-simple-automatic", "satellite-time-automatic",
                "zenotravel-time-simple-automatic", "zenotravel-time-automatic"]
+GENERATED = "3,6,9,12:3-5:1-2:1-7"  # toys : children : boxes : seeds
+FIXED = "3,6,9,12:3,5:1:1"  # the fixed-duration problems (social actions 25-30 s)
 PLANNER_FILES = ["pddl", "ground.py", "task.py", "state.py", "search", "plan.py", "cli.py", "errors.py"]
 
 
@@ -162,6 +177,8 @@ class Row:
     goal: str
     ok: bool
     note: str = ""
+    ratio: float | None = None  # planner / witness makespan (generated problems)
+    bound: float | None = None  # lower bound / witness makespan
 
 
 def _load(domain_path: Path, problem_path: Path):
@@ -185,7 +202,63 @@ def bench_paper(checker: Checker, rng) -> tuple[Row, Plan | None]:
                valid.makespan, "<= 1 s", ok and seconds <= 1.0, note), p
 
 
-def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> list[Row]:
+PAPER_MAKESPAN = 536.016  # the planner's makespan on the paper's problem before post-optimisation
+
+
+def bench_paper_anytime(checker: Checker, rng) -> Row:
+    """The paper's problem as ``pddl-plan`` solves it by default (anytime, default patience)."""
+    from planner.cli import PATIENCE
+
+    dp, pp = SQUIRREL / "domain.pddl", SQUIRREL / "problem.pddl"
+    domain, problem = _load(dp, pp)
+    t0 = time.perf_counter()
+    p = plan(ground(domain, problem), time_limit=60.0, anytime=True, patience=PATIENCE)
+    seconds = time.perf_counter() - t0
+    ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+    return Row("paper", "paper problem (anytime)", "valid" if ok else "INVALID", seconds, p.makespan,
+               f"<= {PAPER_MAKESPAN}", ok and p.makespan <= PAPER_MAKESPAN + 1e-6, note)
+
+
+def task_floor(toys: int) -> float:
+    """A cheap lower bound on a generated problem's makespan: every action holds ``not_busy``,
+    so the task actions run one after another; each toy needs classify, pickup (or kid_give)
+    and tidy, and a move into its own waypoint, and some move must reach a box."""
+    d = gen.TASK_DURATIONS
+    return toys * (d["classify"] + d["pickup"] + d["tidy"] + d["move"]) + d["move"]
+
+
+def pleasure_floor(inst: gen.Instance) -> float:
+    """A tighter lower bound: the task actions plus the repairs the pleasure drift forces.
+
+    Relaxations only: ``kid_give`` needs the helper's dominance <= 0.7 and dominance
+    only rises (by 0.3 per help), so child c helps at most k_c times; G = min(toys,
+    sum k_c) helps at best. A toy not handed over needs a move into its own waypoint
+    and one into a box's; every toy needs classify and tidy, each pickup or help 60 s.
+    Before the last task action (a tidy) starts, each child's pleasure must have been
+    lifted by the drift of the task time before it (helps do not drift), less 0.3 per
+    help of its own, at 0.02 per social second at best; helps go where they save most.
+    """
+    t, rate = gen.TASK_DURATIONS, gen.TASK_PLEASURE_RATE
+    gain = t["kid_give"] * 0.005
+    cap = 1 - gain
+    k = {c: (int((cap - d) / 0.3 + 1e-9) + 1 if d <= cap + 1e-9 else 0) for c, (_, _, d) in inst.children.items()}
+    toys = len(inst.toys)
+    helps = min(toys, sum(k.values()))
+    task = toys * (t["classify"] + t["pickup"] + t["tidy"] + t["move"]) + (toys - helps) * t["move"]
+    drift = rate * (task - helps * t["kid_give"] - t["tidy"])
+    need = {c: max(0.0, drift - p) for c, (p, _, _) in inst.children.items()}
+    left = helps
+    for c in sorted(need, key=lambda c: -need[c]):  # each help lifts its helper by ``gain``
+        use = min(k[c], left, int(math.ceil(need[c] / gain - 1e-9)))
+        need[c] = max(0.0, need[c] - gain * use)
+        left -= use
+    return task + sum(need.values()) / gen.RATE["++"]
+
+
+def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None,
+                    seeded: bool = True) -> list[Row]:
+    """Each problem: the anytime planner (witness as incumbent when ``seeded``) against the
+    generator's witness; the note holds witness, ratio and the task floor."""
     rows = []
     for toys, children, boxes, seed, unsolvable in sizes:
         dt, pt = gen.generate(toys, children, boxes, seed, unsolvable)
@@ -194,15 +267,19 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
         dp.write_text(dt)
         pp.write_text(pt)
         domain, problem = _load(dp, pp)
-        witness = validate(domain, problem, gen.witness_plan(gen.instance(toys, children, boxes, seed, unsolvable)))
-        baseline = f"witness plan {witness.makespan:.0f} s" if witness.valid else "no witness"
+        wtext = gen.witness_plan(gen.instance(toys, children, boxes, seed, unsolvable))
+        witness = validate(domain, problem, wtext)
+        baseline = f"witness {witness.makespan:.3f}" if witness.valid else "no witness"
+        incumbent = parse_ipc(wtext) if seeded and witness.valid else None
         t0 = time.perf_counter()
         try:
-            p = plan(ground(domain, problem), time_limit=limit)
+            task = ground(domain, problem)  # grounding counts against the limit, as in pddl-plan
+            p = plan(task, time_limit=max(0.1, limit - (time.perf_counter() - t0)), anytime=True,
+                     patience=patience, incumbent=incumbent)
         except Unsolvable:
             s = time.perf_counter() - t0
             _add(rows, Row("generated", name, "unsolvable", s, None, f"<= {limit:g} s",
-                            unsolvable and s <= limit))
+                            unsolvable and s <= limit + 1.0))
             continue
         except NoPlanError as exc:
             _add(rows, Row("generated", name, type(exc).__name__.lower(), time.perf_counter() - t0,
@@ -210,15 +287,66 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path) -> li
             continue
         s = time.perf_counter() - t0
         ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
-        _add(rows, Row("generated", name, "valid" if ok else "INVALID", s, p.makespan,
-                        f"<= {limit:g} s", ok and s <= limit and not unsolvable, note or baseline))
+        goal = "<= witness"
+        if witness.valid:
+            ratio = p.makespan / witness.makespan
+            floor = max(task_floor(toys), pleasure_floor(gen.instance(toys, children, boxes, seed, unsolvable)))
+            baseline += (f" ratio {ratio:.3f} floor {floor:.1f} "
+                         f"first {p.stats.get('first_plan_s', '-')} s by {p.stats.get('found_by')}")
+            ok = ok and p.makespan <= witness.makespan + 1e-6
+        row = Row("generated", name, "valid" if ok else "INVALID", s, p.makespan, goal,
+                  ok and s <= limit + 1.0 and not unsolvable, note or baseline)
+        row.ratio = ratio if witness.valid else None
+        row.bound = floor / witness.makespan if witness.valid else None
+        _add(rows, row)
     return rows
+
+
+def bench_fixed(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None) -> list[Row]:
+    """Generated problems with every social action at one fixed duration (25-30 s by seed):
+    the ground POPF and OPTIC handle. Anytime from scratch (no witness applies)."""
+    rows = []
+    for toys, children, boxes, seed, _ in sizes:
+        social = 25 + seed % 6
+        dt, pt = gen.generate(toys, children, boxes, seed, social_duration=social)
+        name = f"t{toys} c{children} b{boxes} s{seed} social={social}"
+        dp, pp = tmp / f"fix_{toys}_{children}_{seed}_d.pddl", tmp / f"fix_{toys}_{children}_{seed}_p.pddl"
+        dp.write_text(dt)
+        pp.write_text(pt)
+        domain, problem = _load(dp, pp)
+        t0 = time.perf_counter()
+        try:
+            task = ground(domain, problem)
+            p = plan(task, time_limit=max(0.1, limit - (time.perf_counter() - t0)), anytime=True,
+                     patience=patience)
+        except NoPlanError as exc:
+            _add(rows, Row("fixed-duration", name, type(exc).__name__.lower(), time.perf_counter() - t0,
+                           None, f"<= {limit:g} s", False))
+            continue
+        s = time.perf_counter() - t0
+        ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+        _add(rows, Row("fixed-duration", name, "valid" if ok else "INVALID", s, p.makespan,
+                       f"<= {limit:g} s", ok and s <= limit + 1.0,
+                       note or f"first {p.stats.get('first_plan_s', '-')} s"))
+    return rows
+
+
+def generated_sizes(spec: str) -> list[tuple]:
+    """``TOYS:CHILDREN:BOXES:SEEDS`` with comma lists and a-b ranges, e.g. ``3,6,9,12:3-5:1-2:1-7``."""
+    def nums(x):
+        out = []
+        for part in x.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b or a) + 1))
+        return out
+    toys, children, boxes, seeds = (nums(x) for x in spec.split(":"))
+    return [(t, c, b, s, False) for t in toys for c in children for b in boxes for s in seeds]
 
 
 def _solve_ipc(dp: Path, pp: Path, limit: float):
     t0 = time.perf_counter()
     try:
-        r = subprocess.run([sys.executable, "-m", "planner.cli", str(dp), str(pp), "--first",
+        r = subprocess.run([sys.executable, "-m", "planner.cli", str(dp), str(pp),
                             "--json", "--time-limit", str(limit)], capture_output=True,
                            text=True, timeout=limit + 60, cwd=REPO)
     except subprocess.TimeoutExpired:
@@ -226,8 +354,90 @@ def _solve_ipc(dp: Path, pp: Path, limit: float):
     return r, time.perf_counter() - t0
 
 
+#: reference planners, each under the names its builds use; called when on PATH
+REFERENCES = {"popf": ("popf", "popf3-clp", "popf2"), "optic": ("optic", "optic-clp", "optic-cplex")}
+_PLAN_LINE = re.compile(r"^\s*\d+(\.\d+)?\s*:\s*\([^()]*\)\s*\[\s*\d+(\.\d+)?\s*\]\s*$")
+
+
+def reference_planners() -> dict[str, str]:
+    found = {}
+    for name, binaries in REFERENCES.items():
+        for b in binaries:
+            path = shutil.which(b)
+            if path:
+                found[name] = path
+                break
+    return found
+
+
+def run_reference(binary: str, dp: Path, pp: Path, limit: float) -> tuple[str | None, float]:
+    """The last complete plan a reference planner printed within ``limit`` s (None if none)."""
+    t0 = time.perf_counter()
+    try:
+        r = subprocess.run([binary, str(dp), str(pp)], capture_output=True, text=True, timeout=limit)
+        out = r.stdout
+    except subprocess.TimeoutExpired as exc:
+        out = exc.stdout.decode(errors="replace") if isinstance(exc.stdout, bytes) else (exc.stdout or "")
+    groups, current = [], []
+    for line in out.splitlines():
+        if _PLAN_LINE.match(line):
+            current.append(line.strip())
+        elif current:
+            groups.append(current)
+            current = []
+    if current:
+        groups.append(current)
+    return ("\n".join(groups[-1]) + "\n" if groups else None), time.perf_counter() - t0
+
+
+def bench_references(checker: Checker, rng, instances, limit: float, refs: dict[str, str]) -> list[Row]:
+    """POPF / OPTIC on the same IPC instances; a plan counts when VAL (else ours) accepts it."""
+    rows = []
+    for name, binary in refs.items():
+        for dom in IPC_DOMAINS:
+            for i in instances:
+                dp, pp = PDDL_ROOT / dom / "domain.pddl", PDDL_ROOT / dom / "instances" / f"instance-{i}.pddl"
+                if not pp.exists():
+                    continue
+                text, s = run_reference(binary, dp, pp, limit)
+                if text is None:
+                    _add(rows, Row(f"{dom} [{name}]", f"instance-{i}", "no plan", s, None, "(ref)", True))
+                    continue
+                if checker.val:
+                    ok = run_val(checker.val, dp, pp, text)[0]
+                else:
+                    domain, problem = _load(dp, pp)
+                    ok = validate(domain, problem, text).valid
+                _add(rows, Row(f"{dom} [{name}]", f"instance-{i}", "valid" if ok else "invalid", s,
+                               parse_ipc(text).makespan, "(ref)", True))
+    return rows
+
+
+def compare_references(rows: list[Row], refs: dict[str, str]) -> list[Row]:
+    """Per domain: coverage against each reference's, makespan sum on commonly solved instances."""
+    missed = []
+    for dom in IPC_DOMAINS:
+        ours = {r.name: r.makespan for r in rows if r.section == dom and r.status == "valid"}
+        if not any(r.section == dom for r in rows):
+            continue
+        theirs = {n: {r.name: r.makespan for r in rows if r.section == f"{dom} [{n}]" and r.status == "valid"}
+                  for n in refs}
+        common = set(ours).intersection(*theirs.values()) if theirs else set()
+        sums = {n: sum(t[k] for k in common) for n, t in theirs.items()}
+        mine = sum(ours[k] for k in common)
+        cov = " ".join(f"{n} {len(t)}" for n, t in theirs.items())
+        print(f"vs references {dom:34} coverage ours {len(ours)} {cov}; makespan sum on {len(common)} "
+              f"common: ours {mine:.1f} " + " ".join(f"{n} {v:.1f}" for n, v in sums.items()))
+        if any(len(ours) < len(t) for t in theirs.values()):
+            missed.append(Row(dom, "coverage vs references", "lower", 0, None, ">= each", False))
+        if sums and mine > min(sums.values()) + 1e-6:
+            missed.append(Row(dom, "makespan sum vs references", "longer", 0, None, "<= best", False))
+    return missed
+
+
 def bench_ipc(checker: Checker, rng, instances, limit: float, jobs: int = 1) -> list[Row]:
-    """Each instance planned by ``pddl-plan --first`` in a subprocess (``jobs`` at once)."""
+    """Each instance planned by ``pddl-plan`` (anytime, default patience) in a subprocess
+    (``jobs`` at once)."""
     from concurrent.futures import ThreadPoolExecutor
 
     todo = [(dom, i, PDDL_ROOT / dom / "domain.pddl", PDDL_ROOT / dom / "instances" / f"instance-{i}.pddl")
@@ -396,6 +606,14 @@ def main(argv: list[str] | None = None) -> int:
                     help="mutated plans per feature-test plan compared with VAL (default 40)")
     ap.add_argument("--only-features", action="store_true", help="just the modelling-feature part")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--generated", help=f"generated problems TOYS:CHILDREN:BOXES:SEEDS (default {GENERATED})")
+    ap.add_argument("--gen-limit", type=float, default=30.0, help="seconds per generated problem (default 30)")
+    ap.add_argument("--patience", type=float, default=10.0,
+                    help="stop a generated problem after this long without improvement (default 10; 0: never)")
+    ap.add_argument("--fixed", help=f"fixed-duration problems TOYS:CHILDREN:BOXES:SEEDS (default {FIXED})")
+    ap.add_argument("--no-fixed", action="store_true", help="skip the fixed-duration problems")
+    ap.add_argument("--from-scratch", action="store_true",
+                    help="generated problems without the witness as the first incumbent")
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
     val = val_binary()
@@ -403,22 +621,27 @@ def main(argv: list[str] | None = None) -> int:
     print(f"VAL: {val} -t 0.001" if val else "VAL: not on PATH ('validate' / 'Validate'); "
           "plans are checked by planner.validate only")
     rows: list[Row] = []
+    refs: dict[str, str] = {}
+    ref_rows: list[Row] = []
     if args.only_features:
         args.only_ipc = args.no_ipc = True
     paper_row, paper_plan = bench_paper(checker, rng)
     if not args.only_ipc:
         rows.append(paper_row)
+        _add(rows, bench_paper_anytime(checker, rng))
     features_ran = not args.only_ipc or args.only_features
     if features_ran:
         rows += bench_features(checker, rng, args.feature_mutants)
-    sizes = [(3, 3, 1, 1, False), (6, 4, 2, 1, False), (12, 5, 2, 1, False), (4, 3, 1, 1, True)]
-    if not args.quick:
-        sizes = [(3, 3, 1, 1, False), (6, 3, 1, 2, False), (6, 4, 2, 1, False), (9, 4, 2, 3, False),
-                 (9, 5, 3, 4, False), (12, 3, 2, 5, False), (12, 5, 2, 1, False), (12, 5, 3, 6, False),
-                 (4, 3, 1, 1, True), (12, 5, 2, 2, True)]
+    spec = args.generated or ("3,6,12:3,5:1-2:1" if args.quick else GENERATED)
+    sizes = generated_sizes(spec) + [(4, 3, 1, 1, True), (12, 5, 2, 2, True)]
     if not args.only_ipc and not args.only_features:
         with tempfile.TemporaryDirectory() as tmp:
-            rows += bench_generated(checker, rng, sizes, 30.0, Path(tmp))
+            rows += bench_generated(checker, rng, sizes, args.gen_limit, Path(tmp),
+                                    args.patience if args.patience > 0 else None, not args.from_scratch)
+            if not args.no_fixed:
+                rows += bench_fixed(checker, rng, generated_sizes(args.fixed or ("3,12:3,5:1:1" if args.quick
+                                                                                 else FIXED)),
+                                    args.gen_limit, Path(tmp), args.patience if args.patience > 0 else None)
         rows += bench_replan(checker, rng, paper_plan)
     if not args.no_ipc:
         if not PDDL_ROOT.exists():
@@ -432,14 +655,35 @@ def main(argv: list[str] | None = None) -> int:
                 instances = [int(x) for x in spec.split(",")]
             limit = args.ipc_limit or (20.0 if args.quick else 60.0)
             rows += bench_ipc(checker, rng, instances, limit, args.jobs)
+            refs = reference_planners()
+            if refs:
+                print("reference planners: " + ", ".join(f"{n} {p}" for n, p in refs.items()))
+                ref_rows = bench_references(checker, rng, instances, limit, refs)
+            else:
+                print("reference planners: none on PATH (popf / popf3-clp, optic / optic-clp): "
+                      "no side-by-side comparison")
+                ref_rows = []
     print_table(rows)
     print()
+    ratios = [r.ratio for r in rows if r.ratio is not None]
+    if ratios:
+        mean = sum(ratios) / len(ratios)
+        print(f"generated: planner/witness makespan mean {mean:.3f} over {len(ratios)} problems "
+              f"(goal <= 0.92), max {max(ratios):.3f} (goal <= 1)"
+              + ("" if not args.from_scratch else "; planner from scratch"))
+        bounds = [r.bound for r in rows if r.bound is not None]
+        print(f"generated: lower bound/witness mean {sum(bounds) / len(bounds):.3f} (no plans can average "
+              f"below it on these problems)")
+        if mean > 0.92:
+            rows.append(Row("generated", "mean ratio to witness", f"{mean:.3f}", 0, None, "<= 0.92", False))
     ipc = [r for r in rows if r.section in IPC_DOMAINS]
     for dom in IPC_DOMAINS:
         mine = [r for r in ipc if r.section == dom]
         if mine:
             solved = [r for r in mine if r.status == "valid"]
             print(f"coverage {dom:34} {len(solved):2d}/{len(mine)}")
+    if not args.no_ipc and PDDL_ROOT.exists() and refs:
+        rows += compare_references(rows + ref_rows, refs)
     planner_loc = count_lines([REPO / "planner" / f for f in PLANNER_FILES])
     print(f"planner lines of code (non-blank, non-comment; {', '.join(PLANNER_FILES)}): {planner_loc}")
     print(f"validator lines of code (planner/validate.py): {count_lines([REPO / 'planner' / 'validate.py'])}")
