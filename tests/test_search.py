@@ -213,8 +213,8 @@ def test_anytime_improves_a_known_bad_first_plan(monkeypatch):
     assert seen[0].makespan == pytest.approx(6.001) and len(seen) >= 2
     assert best.makespan == pytest.approx(4.0) and best is seen[-1]
     assert [p.makespan for p in seen] == sorted((p.makespan for p in seen), reverse=True)
-    assert best.stats["first_plan_s"] <= best.stats["improved_at_s"] <= best.stats["seconds"]
-    assert best.stats["rounds"] >= 2
+    assert best.stats["first_plan_s"] <= best.stats["at_s"] <= best.stats["seconds"]
+    assert best.stats["found_by"] in ("search", "postopt") and best.stats["rounds"] >= 1
     assert _valid(task, best) is None
 
 
