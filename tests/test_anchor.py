@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 from ser import anchor
 from ser import features as F
@@ -51,7 +52,7 @@ def test_functionals_summarise_the_active_frames():
 
 
 def test_anchor_learns_arousal_relative_to_each_speaker():
-    pytest.importorskip("sklearn", reason="fitting the anchor needs the [train] extra")
+    need_extra("sklearn", "train")  # fitting the anchor
     xs, spk, y = _corpus(0)
     fitted = anchor.fit(xs, spk, y)
     assert fitted.w.shape == (5 * D,) and fitted.prior.count == len(xs)
@@ -66,7 +67,7 @@ def test_anchor_learns_arousal_relative_to_each_speaker():
 
 
 def test_stream_statistics_reach_the_whole_speakers_at_the_last_utterance():
-    pytest.importorskip("sklearn", reason="fitting the anchor needs the [train] extra")
+    need_extra("sklearn", "train")  # fitting the anchor
     xs, spk, _ = _corpus(2, speakers=1, per=7)
     fitted = anchor.fit(*_corpus(3))
     frames = Stats(np.zeros(D), np.ones(D), 1e4)
@@ -89,7 +90,8 @@ def test_stream_statistics_reach_the_whole_speakers_at_the_last_utterance():
 
 def _export_pair(tmp_path, weight=0.5):
     """One network exported with an anchor fused at ``weight`` and without one."""
-    torch = pytest.importorskip("torch")
+    torch = need_extra("torch", "train")
+
     from ser.export import export
     from ser.model import MultiTaskLSTM
 
@@ -158,7 +160,6 @@ def test_broken_anchors_are_refused_with_the_file_named(tmp_path):
 
 
 def test_the_config_bounds_the_anchor(tmp_path):
-    pytest.importorskip("torch")
     from ser.train import load_config
 
     cfg = tmp_path / "c.yaml"
@@ -172,7 +173,6 @@ def test_the_config_bounds_the_anchor(tmp_path):
 
 def test_training_with_one_arousal_class_and_an_anchor_stops_before_training(tmp_path,
                                                                             monkeypatch):
-    pytest.importorskip("torch")
     import sys
     from pathlib import Path
 

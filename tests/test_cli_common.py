@@ -110,7 +110,7 @@ def test_ser_loop_checks_the_plot_name_before_the_run(tmp_path, capsys):
 
 
 def test_the_plot_types_are_ones_matplotlib_writes():
-    matplotlib = pytest.importorskip("matplotlib")
+    import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
+from conftest import need_extra
 
-yaml = pytest.importorskip("yaml", reason="the [train] extra (PyYAML) is not installed")
-pytest.importorskip("torch", reason="the [train] extra (torch) is not installed")
+yaml = need_extra("yaml", "train")
+need_extra("torch", "train")
 
 from ser.runtime import ArousalModel  # noqa: E402
 from ser.train import deployed_normalization  # noqa: E402

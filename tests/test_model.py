@@ -5,8 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from conftest import need_extra
 
-torch = pytest.importorskip("torch")
+torch = need_extra("torch", "train")
 
 from ser.model import MultiTaskLSTM, multitask_loss  # noqa: E402
 

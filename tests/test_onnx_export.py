@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 from ser import audio, features
 from ser.cli.export import main
@@ -22,8 +23,8 @@ CORPUS_CLIPS = ["emodb/wav/03a01Fa.wav", "ravdess/Actor_02/03-01-05-02-01-01-02.
 
 
 def _ort():
-    pytest.importorskip("onnx", reason="the [onnx] extra (onnx) is not installed")
-    return pytest.importorskip("onnxruntime", reason="the [onnx] extra (onnxruntime) is not installed")
+    need_extra("onnx", "onnx")
+    return need_extra("onnxruntime", "onnx")
 
 
 @pytest.fixture(scope="module")

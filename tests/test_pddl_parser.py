@@ -66,21 +66,111 @@ def test_social_domain_roundtrip():
 
 
 @pytest.mark.parametrize("bad, where, words", [
-    ("(:predicates (busy) (busy2", (7, 1), "never closed"),
+    ("(:predicates (busy) (busy2", (7, 1), "'(' is never closed"),
     ("(:predicates (busy) (happy ?c - child))(:action a :parameters (?x) :precondition (sad ?x))", (7, 82), "unknown predicate 'sad'"),
-    ("(:predicates (busy))(:action a :parameters () :precondition (imply (busy)))", (7, 61), "'imply' takes two"),
+    ("(:predicates (busy))(:action a :parameters () :precondition (imply (busy)))", (7, 61), "'imply' takes two arguments"),
     ("(:predicates (busy))(:action a :parameters () :precondition (busy ?y))", (7, 67), "undeclared variable '?y'"),
-    ("(:predicates (p ?x))(:action a :parameters (?x) :precondition (p ?x ?x))", (7, 63), "takes 1 arguments"),
+    ("(:predicates (p ?x))(:action a :parameters (?x) :precondition (p ?x ?x))", (7, 63), "predicate 'p' takes 1 arguments, got 2"),
     ("(:predicates (p ?x - kid))", (1, 1), "unknown type 'kid'"),
-    ("(:derived (p) (q))", (7, 1), "derived"),
+    ("(:derived (p) (q))", (7, 1), "unsupported feature: derived predicates (:derived)"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (> ?duration 1) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 63),
+     "expected (= ?duration E), (<= ?duration E) or (>= ?duration E)"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f) ?duration) "
+     ":effect (p))", (7, 81), "'?duration' outside a durative action"),
+    ("(:functions (f) - child)", (7, 17),
+     "unsupported feature: object fluents (function type other than number)"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (= ?duration 1) "
+     ":condition (at begin (p)) :effect (at end (p)))", (7, 90),
+     "a durative action's condition needs 'at start', 'over all' or 'at end'"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (forall ?x (p)))",
+     (7, 78), "expected (VARIABLES), found '?x'"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (p))) (extra)",
+     (7, 76), "text after the definition"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f) (g)) "
+     ":effect (p))", (7, 81), "unknown function 'g'"),
+    ("(:predicates (p))((:action))", (7, 19), "expected a keyword, found a list"),
+    ("(:predicates (p))(:action a :parameters ((?x)) :precondition (p) :effect (p))", (7, 42),
+     "expected a name, found a list"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (= 5 ?duration) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 66),
+     "a duration constraint must start with ?duration"),
+    ("(:predicates (p ?x))(:action a :parameters (?y) :precondition (p (q)) :effect (p ?y))",
+     (7, 66),
+     "expected a term, found a list"),
+    ("(:predicates (p)) oops", (7, 19), "expected a section, found 'oops'"),
 ])
 def test_errors_carry_line_and_column(bad, where, words):
     text = "(define (domain d)\n (:requirements :strips :typing)\n (:types child)\n\n\n\n" + bad + ")"
     with pytest.raises(PDDLError) as e:
         parse_domain(text, "bad.pddl")
     assert (e.value.line, e.value.column) == where, str(e.value)
-    assert words in str(e.value)
-    assert str(e.value).startswith(f"bad.pddl:{where[0]}:{where[1]}: ")
+    assert str(e.value) == f"bad.pddl:{where[0]}:{where[1]}: {words}"
+
+
+FLUENT_HEAD = ("(define (domain d)\n (:requirements :strips :typing :durative-actions :fluents "
+               ":duration-inequalities :continuous-effects)\n (:types child)\n\n\n\n")
+
+
+@pytest.mark.parametrize("bad, where, words", [
+    ("(:predicates (p))(:action a :parameters () (p))", (7, 44),
+     "expected an action keyword, found a list"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (at begin (= ?duration 1)) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 63),
+     "expected (at start DURATION-CONSTRAINT) or (at end ...)"),
+    ("(:functions f)", (7, 13), "expected (FUNCTION ?args), found 'f'"),
+    ("(:predicates p)", (7, 14), "expected (PREDICATE ?args), found 'p'"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (not (p) (p)))",
+     (7, 70), "'not' takes one argument"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (increase 5 1))",
+     (7, 70), "'increase' must change a fluent"),
+    ("(:predicates (p))(:action a :parameters () :precondition (p) :effect (forall (?x)))",
+     (7, 70), "expected (forall (VARS) EFFECT)"),
+    ("(:predicates (p))(:action a :parameters (?x) :precondition (> ?x 1) :effect (p))", (7, 63),
+     "variable '?x' used as a number (object fluents are not supported)"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters (?x) :precondition (> (f ?x) 1) "
+     ":effect (p))", (7, 79), "function 'f' takes 0 arguments, got 1"),
+    ("(:predicates (p))(:functions (f))(:durative-action a :parameters () :duration (= ?duration 1) "
+     ":condition (at start (p)) :effect (increase (f) (* #t #t)))", (7, 143),
+     "unsupported feature: continuous change other than #t, (* #t E) or (* E #t)"),
+    ("(:predicates (p))(:action a :parameters () :precondition (imply (p) (p) (p)) :effect (p))",
+     (7, 58), "'imply' takes two arguments"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f)) "
+     ":effect (p))", (7, 74), "'>' takes two arguments"),
+])
+def test_more_errors_carry_line_and_column(bad, where, words):
+    with pytest.raises(PDDLError) as e:
+        parse_domain(FLUENT_HEAD + bad + ")", "bad.pddl")
+    assert str(e.value) == f"bad.pddl:{where[0]}:{where[1]}: {words}"
+
+
+def test_duration_constraints_at_start_and_at_end():
+    d = parse_domain(FLUENT_HEAD + "(:predicates (p))(:durative-action a :parameters () :duration "
+                     "(and (at end (<= ?duration 3)) (>= ?duration 1)) :condition (at start (p)) "
+                     ":effect (at end (p))))", "d.pddl")
+    assert d.action("a").duration == (ast.DurationConstraint("<=", ast.Number(3.0), "end"),
+                                      ast.DurationConstraint(">=", ast.Number(1.0), "start"))
+
+
+def test_comments_and_bare_fluents():
+    # a comment on the last line, with no newline after it, ends the text cleanly
+    d = parse_domain("(define (domain d) (:requirements :fluents) (:predicates (p))\n"
+                     " (:functions (f)) ; the budget\n"
+                     " (:action a :parameters () :precondition (> f 1) :effect (increase f 1)))\n"
+                     "; end", "d.pddl")
+    a = d.action("a")
+    assert a.precondition == ast.Comparison(">", ast.FluentRef("f", ()), ast.Number(1.0))
+    assert a.effects[0] == ast.NumericEffect("increase", ast.FluentRef("f", ()), ast.Number(1.0))
+
+
+def test_problem_fields_and_default_source():
+    d = parse_domain("(define (domain d) (:predicates (p)))", "d.pddl")
+    p = parse_problem("(define (problem q) (:domain d) (:requirements :typing) (:init (p))"
+                      " (:goal (p)))", domain=d)
+    assert (p.name, p.domain_name, p.requirements, p.source) == ("q", "d", (":typing",), "<problem>")
+    assert p.init_atoms == (ast.Atom("p", ()),)
+    with pytest.raises(PDDLError, match=r"^<problem>:1:57: unknown or unsupported problem section ':bogus'$"):
+        parse_problem("(define (problem q) (:domain d) (:init (p)) (:goal (p)) (:bogus))")
 
 
 @pytest.mark.parametrize("req", [":derived-predicates", ":preferences", ":frobnicate"])

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import need_extra
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "recipes"))
 
@@ -71,11 +72,11 @@ def test_bad_inputs_are_one_line_and_exit_2(tmp_path, capsys):
 
 def test_answer_picks_the_member_kind(tmp_path):
     """On a model of both kinds, `answer` forces one kind; `auto` follows the frames heard."""
-    torch = pytest.importorskip("torch")
+    torch = need_extra("torch", "train")
+
     from ser.export import export
     from ser.model import MultiTaskLSTM
     from ser.normalize import Stats
-
     torch.manual_seed(0)
     d = 26
     nets = [MultiTaskLSTM(d).eval() for _ in range(2)]

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.pddl import parse_domain, parse_problem
 from planner.validate import Result, main, read_plan, validate
@@ -39,11 +42,16 @@ ZENO_PLAN = """\
 """
 
 
-@pytest.fixture(scope="module")
-def paper():
+@functools.lru_cache(maxsize=1)
+def _paper():
     domain = parse_domain((SQUIRREL / "domain.pddl").read_text(), "domain.pddl")
     problem = parse_problem((SQUIRREL / "problem.pddl").read_text(), "problem.pddl", domain)
     return domain, problem
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return _paper()
 
 
 def _ipc(root: Path, name: str, instance: int):
@@ -276,3 +284,182 @@ def test_planner_plans_for_ipc_instances_validate(pddl_bench_root, name):
     # and the plan with its steps compressed onto one instant is rejected
     squashed = type(found)([type(s)(0.0, s.name, s.args, s.duration) for s in found.steps])
     assert len(found.steps) < 2 or not validate(domain, problem, squashed).valid
+
+
+WRITES = """(define (domain writes) (:requirements :fluents)
+(:predicates (lit) (seen ?x))
+(:functions (level))
+(:action on :parameters (?x) :precondition (seen ?x) :effect (lit))
+(:action off :parameters (?x) :precondition (seen ?x) :effect (not (lit)))
+(:action add :parameters (?x) :precondition (seen ?x) :effect (increase (level) 1))
+(:action put :parameters (?x) :precondition (seen ?x) :effect (assign (level) 5)))
+"""
+
+
+def _writes():
+    domain = parse_domain(WRITES, "writes.pddl")
+    problem = parse_problem("""(define (problem p) (:domain writes) (:objects a b)
+      (:init (seen a) (seen b) (= (level) 0)) (:goal (seen a)))""", "p.pddl", domain)
+    return domain, problem
+
+
+@pytest.mark.parametrize("first, second, kind, level", [
+    # one happening may not both add and delete an atom, nor assign a fluent twice or
+    # assign and increase it (VAL's write/write mutex); nothing here reads what it writes
+    ("on", "off", "mutex", None), ("put", "put", "mutex", None), ("add", "put", "mutex", None),
+    # the same kind of change twice commutes: no mutex
+    ("on", "on", None, 0.0), ("off", "off", None, 0.0), ("add", "add", None, 2.0),
+])
+def test_write_write_mutex_in_one_happening(first, second, kind, level):
+    plan = f"1.000: ({first} a)\n1.000: ({second} b)\n"
+    result = validate(*_writes(), plan)
+    if kind is None:
+        assert result.valid, result.failure
+        assert result.values[("level",)] == level
+    else:
+        _fails(result, kind, f"({first} a)", f"({second} b)", "also changes")
+    # a millisecond apart they are two happenings, and both orders are fine
+    apart = f"1.000: ({first} a)\n1.001: ({second} b)\n"
+    assert validate(*_writes(), apart).valid
+
+
+# A hand-checked plan with simultaneous independent steps (adds of one atom, increases of
+# one fluent): at one instant they commute, so any order of the lines gives level 3.
+SIMULTANEOUS = """\
+0.000: (add a)
+0.000: (add b)
+0.000: (on a)
+0.000: (on b)
+2.000: (off a)
+2.000: (off b)
+3.000: (add a)
+"""
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.permutations(SIMULTANEOUS.splitlines()))
+def test_a_valid_plan_stays_valid_when_simultaneous_steps_are_reordered(lines):
+    result = validate(*_writes(), "\n".join(lines) + "\n")
+    assert result.valid, result.failure
+    assert result.values[("level",)] == 3.0
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.permutations(PAPER_PLAN.splitlines()))
+def test_the_paper_plan_validates_in_any_line_order(lines):
+    result = validate(*_paper(), "\n".join(lines) + "\n")
+    assert result.valid, result.failure
+    assert result.makespan == pytest.approx(540.016)
+
+
+@settings(max_examples=30, deadline=None, derandomize=True)
+@given(st.permutations(["1.000: (on a)", "1.000: (off b)", "0.500: (add a)"]))
+def test_a_mutex_is_found_in_any_order(lines):
+    _fails(validate(*_writes(), "\n".join(lines) + "\n"), "mutex", "also changes")
+
+
+READS = """(define (domain reads)
+(:requirements :durative-actions :fluents :conditional-effects :negative-preconditions)
+(:predicates (lit) (seen ?x) (glow ?x))
+(:functions (level))
+(:action on :parameters (?x) :precondition (seen ?x) :effect (lit))
+(:action dark :parameters (?x) :precondition (not (lit)) :effect (seen ?x))
+(:action neg :parameters (?x) :precondition (> (- (level)) -1) :effect (seen ?x))
+(:action add :parameters (?x) :precondition (seen ?x) :effect (increase (level) 1))
+(:action shine :parameters (?x) :precondition (seen ?x)
+ :effect (when (and (lit) (> (level) 0.5)) (glow ?x)))
+(:durative-action hold :parameters (?x) :duration (= ?duration 2)
+ :condition (and (at start (seen ?x)) (at end (lit))) :effect (at end (glow ?x))))
+"""
+
+
+def _reads(goal="(seen a)"):
+    domain = parse_domain(READS, "reads.pddl")
+    problem = parse_problem(f"""(define (problem p) (:domain reads) (:objects a b)
+      (:init (seen a) (= (level) 0)) (:goal {goal}))""", "p.pddl", domain)
+    return domain, problem
+
+
+def test_reads_through_not_and_negation_are_mutex_with_a_write():
+    # (not (lit)) reads lit; (- (level)) reads level: each clashes with a write at that instant
+    result = validate(*_reads(), "1.0: (on a)\n1.0: (dark b)\n")
+    assert result.failure == ("1.000: (on a) and 1.000: (dark b) interfere at 1.000: the first "
+                              "changes (lit), which the second reads")
+    result = validate(*_reads(), "1.0: (add a)\n1.0: (neg b)\n")
+    assert result.kind == "mutex" and result.failure.endswith("changes (level), which the second reads")
+
+
+def test_a_conditional_effect_needs_its_whole_condition():
+    goal = "(glow a)"
+    assert validate(*_reads(goal), "1.0: (on a)\n2.0: (add a)\n3.0: (shine a)\n").valid
+    # level is still 0 (not above 0.5): half the condition holds, nothing glows, the goal fails
+    _fails(validate(*_reads(goal), "1.0: (on a)\n3.0: (shine a)\n"), "goal", "(glow a)")
+    _fails(validate(*_reads(goal), "2.0: (add a)\n3.0: (shine a)\n"), "goal", "(glow a)")
+
+
+def test_at_end_conditions_and_unknown_objects_are_named():
+    result = validate(*_reads(), "0.0: (hold a) [2.0]\n")
+    assert (result.kind, result.failure) == (
+        "condition", "0.000: (hold a) [end]: at-end condition (lit) is false")
+    assert validate(*_reads(), "0.0: (hold a) [2.0]\n1.0: (on a)\n").valid
+    result = validate(*_reads(), "0.0: (on zz)\n")
+    assert (result.kind, result.failure) == ("step", "(on zz): unknown object 'zz'")
+
+
+def test_comments_after_a_step_are_ignored():
+    steps = read_plan("1.0: (on a) ; lights; on\n; nothing\n2.5: (add a)\n")
+    assert [(s.time, s.name, s.args) for s in steps] == [(1.0, "on", ("a",)), (2.5, "add", ("a",))]
+    assert validate(*_reads(), "1.0: (on a) ; lights\n").valid
+
+
+ADL = """(define (domain adl) (:requirements :adl)
+(:predicates (p ?x) (q ?x) (r))
+(:action a :parameters (?x) :precondition (or (p ?x) (q ?x)) :effect (r))
+(:action b :parameters (?x) :precondition (imply (p ?x) (q ?x)) :effect (r)))
+"""
+
+
+def test_disjunctions_and_implications_are_judged_and_explained():
+    domain = parse_domain(ADL, "adl.pddl")
+    problem = parse_problem("""(define (problem x) (:domain adl) (:objects o1 o2)
+      (:init (p o1) (q o1) (p o2)) (:goal (r)))""", "p.pddl", domain)
+    for plan in ("1.0: (a o1)\n", "1.0: (a o2)\n", "1.0: (b o1)\n"):
+        assert validate(domain, problem, plan).valid, plan
+    result = validate(domain, problem, "1.0: (b o2)\n")
+    assert (result.kind, result.failure) == (
+        "condition", "1.000: (b o2): precondition (imply (p o2) (q o2)) is false")
+    empty = parse_problem("""(define (problem x) (:domain adl) (:objects o1 o2) (:init (q o2))
+      (:goal (r)))""", "p.pddl", domain)
+    assert validate(domain, empty, "1.0: (a o1)\n").failure == (
+        "1.000: (a o1): precondition (or (p o1) (q o1)) is false")
+
+
+def test_the_command_documents_its_tolerance_and_exit_status(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--help"])
+    assert e.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "VAL's -t: slack of durations; events within tolerance/10 are simultaneous" in out
+    assert "exit status: 0 valid, 1 invalid, 2 bad input, 130 interrupted" in out
+
+
+TOTAL = """(define (domain tt) (:requirements :fluents :adl)
+(:predicates (p ?x) (r) (s)) (:functions (f) (g))
+(:action m :parameters (?x) :precondition (imply (p ?x) (> (f) 0)) :effect (s))
+(:action w :parameters () :precondition (r) :effect (assign (f) 2))
+(:action t :parameters () :precondition (r) :effect (increase (g) (total-time))))
+"""
+
+
+def test_reads_inside_an_implication_and_total_time_outside_the_metric():
+    d = parse_domain(TOTAL, "tt.pddl")
+    p = parse_problem("""(define (problem x) (:domain tt) (:objects o)
+      (:init (p o) (r) (= (f) 1) (= (g) 0)) (:goal (r)))""", "p.pddl", d)
+    assert validate(d, p, "1.0: (w)\n1.0: (m o)\n").failure == (
+        "1.000: (w) and 1.000: (m o) interfere at 1.000: the first changes (f), which the second reads")
+    assert validate(d, p, "1.0: (t)\n").failure == (
+        "1.000: (t): effect (increase (g) (total-time)) uses an undefined value "
+        "((total-time) outside the metric)")
+    # an instantaneous step whose precondition is false
+    assert validate(*_reads(), "1.0: (on a)\n2.0: (dark b)\n").failure == (
+        "2.000: (dark b): precondition (not (lit)) is false")
