@@ -108,10 +108,11 @@ def test_a_stream_uses_the_normaliser_it_is_given():
 def test_child_stats_of_a_silent_child_and_the_default_model_offers_safe_actions():
     from ser.hookup import SAFE_ACTIONS, ChildStats, build_model, default_files
 
-    assert ChildStats().as_dict() == {"utterances": 0, "high_pct": 0.0, "low_pct": 0.0,
-                                      "mean_p_high": None}
-    s = ChildStats(2, Counter(high=1, low=1), 1.2)
-    assert s.as_dict() == {"utterances": 2, "high_pct": 50.0, "low_pct": 50.0, "mean_p_high": 0.6}
+    assert ChildStats().as_dict() == {"utterances": 0, "crosstalk": 0, "high_pct": 0.0,
+                                      "low_pct": 0.0, "mean_p_high": None}
+    s = ChildStats(2, Counter(high=1, low=1), 1.2, crosstalk=3)
+    assert s.as_dict() == {"utterances": 2, "crosstalk": 3, "high_pct": 50.0, "low_pct": 50.0,
+                           "mean_p_high": 0.6}
     model = build_model(*default_files(), time_limit=2.0)
     state = model.initial_state()
     state.fluents[("arousal", "c1")] = -0.5
