@@ -248,6 +248,22 @@ def test_a_leaked_utterance_goes_to_the_microphone_it_leaked_from():
     assert ct.attribute("a", *s2).owner == "b"
 
 
+def test_the_only_talker_keeps_their_first_utterance():
+    # c2 says nothing; their microphone hears c1 10 dB down. Before any of c2's own voice
+    # was heard, c1's leak into c2 once looked like c2's voice reaching c1 at +10 dB
+    y1 = _clip("c1")
+    leak = np.concatenate([np.zeros(48, np.float32), y1[:-48]]) * np.float32(10 ** (-10 / 20))
+    ct = CrossTalk()
+    ct.add("a")
+    ct.add("b")
+    ct.push("a", y1)
+    ct.push("b", leak + np.random.default_rng(0).standard_normal(len(y1)).astype(np.float32)
+            * np.float32(1e-4))
+    first = _spans("c1")[0]
+    assert ct.attribute("a", *first).owner == "a"
+    assert ct.attribute("b", *first).owner == "a"
+
+
 def test_attribution_with_one_microphone_or_missing_audio_stays():
     ct = CrossTalk()
     ct.add("a")

@@ -5,10 +5,12 @@ few milliseconds late.  The wearer gate (``ser.listen.wearer``) already
 rejects most of that, but a loud neighbour, or one heard while the wearer is
 silent, can pass it.  When several microphones stream together, each pair's
 leak is learnt from the recording itself: the level of microphone A under
-microphone B while B is active, at its low end (5th percentile over the last
-``keep_seconds``), is how much of B's voice reaches A.  A frame of an
-utterance on A is A's own when A's level is ``OWN_MARGIN_DB`` above what the
-other microphones' leaks explain; an utterance with too few own frames
+microphone B while B's wearer speaks (B active and louder than A), at its low
+end (5th percentile over the last ``keep_seconds``), is how much of B's voice
+reaches A.  A frame of an
+utterance on A (one louder than A's median: its sound, not the room tone) is
+A's own when A's level is ``OWN_MARGIN_DB`` above what the other
+microphones' leaks explain; an utterance with too few own frames
 (``OWN_SHARE``) is attributed to the microphone whose leak explains most of
 it, and A's stream drops it before it is classified.
 
@@ -123,14 +125,17 @@ class CrossTalk:
         u = slice(a - lo, b - lo)
         leaked = {}  # what each other microphone's leak puts on ``mic`` in the utterance
         for n in others:
-            active = hist[n] > np.median(hist[n])
+            # n's own voice: n active and louder than ``mic`` (n merely hearing ``mic``'s
+            # wearer is quieter than ``mic``, and would make the leak look like a gain)
+            active = (hist[n] > np.median(hist[n])) & (hist[n] > hist[mic])
             ratio = hist[mic][active] - hist[n][active]
             leak_db = (np.percentile(ratio, LEAK_PERCENTILE) if active.sum() >= 50
                        else DEFAULT_LEAK_DB)
             leaked[n] = 10.0 ** ((hist[n][u] + leak_db) / 10.0)
         explained = sum(leaked.values())
         own_frames = 10.0 ** (hist[mic][u] / 10.0) > 10.0 ** (OWN_MARGIN_DB / 10.0) * explained
-        share = float(own_frames.mean())
+        heard = hist[mic][u] > np.median(hist[mic])  # the utterance's sound, not its room tone
+        share = float(own_frames[heard].mean() if heard.any() else own_frames.mean())
         owner = mic if share >= OWN_SHARE else max(leaked, key=lambda n: leaked[n].sum())
         level = {n: float(10.0 * np.log10(np.mean(10.0 ** (hist[n][u] / 10.0))))
                  for n in hist}
