@@ -259,9 +259,9 @@ def test_the_only_talker_keeps_their_first_utterance():
     ct.push("a", y1)
     ct.push("b", leak + np.random.default_rng(0).standard_normal(len(y1)).astype(np.float32)
             * np.float32(1e-4))
-    first = _spans("c1")[0]
-    assert ct.attribute("a", *first).owner == "a"
-    assert ct.attribute("b", *first).owner == "a"
+    first = segment.segment(vad.GMMVad.default().decide(y1))[0]  # as the stream closes it
+    assert ct.attribute("a", first.start, first.end).owner == "a"
+    assert ct.attribute("b", first.start, first.end).owner == "a"
 
 
 def test_attribution_with_one_microphone_or_missing_audio_stays():
