@@ -166,6 +166,15 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, time.perf_counter(
 """
 
 
+def rss_short_and_long(base: np.ndarray, long_hours: float) -> tuple[tuple, tuple]:
+    """(MB, s) of ``ser-segment`` on 10 minutes and on ``long_hours`` of ``base`` repeated."""
+    with tempfile.TemporaryDirectory() as tmp:
+        short, long = Path(tmp) / "10min.wav", Path(tmp) / "long.wav"
+        write_long(short, 600, base)
+        write_long(long, long_hours * 3600, base)
+        return peak_rss_mb(short), peak_rss_mb(long)
+
+
 def peak_rss_mb(path: Path) -> tuple[float, float]:
     """Peak RSS (MB) and wall time of ``ser-segment --json path`` in a fresh process.
 
@@ -264,12 +273,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.skip_memory:
         base = sets[min(5, len(sets) - 1)][1]  # a noisy condition: utterances all along
-        with tempfile.TemporaryDirectory() as tmp:
-            short, long = Path(tmp) / "10min.wav", Path(tmp) / "long.wav"
-            write_long(short, 600, base)
-            write_long(long, args.long_hours * 3600, base)
-            m_short, t_short = peak_rss_mb(short)
-            m_long, t_long = peak_rss_mb(long)
+        (m_short, t_short), (m_long, t_long) = rss_short_and_long(base, args.long_hours)
         ok = m_long <= m_short + GOAL_MEM_MB
         print(f"ser-segment peak RSS: 10 min {m_short:.1f} MB ({t_short:.1f} s), "
               f"{args.long_hours:g} h {m_long:.1f} MB ({t_long:.1f} s, end-to-end RTF "

@@ -37,7 +37,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import importlib.util  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections import defaultdict  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -51,11 +50,10 @@ from bench import playroom as pr  # noqa: E402
 from bench import vad_testset as vt  # noqa: E402
 from bench.bench_vad import (  # noqa: E402
     frame_f1,
-    peak_rss_mb,
+    rss_short_and_long,
     silero_frames,
     utterance_f1,
     webrtc_frames,
-    write_long,
 )
 from ser import segment, vad  # noqa: E402
 from ser.listen import Listener, bandwidth  # noqa: E402
@@ -276,12 +274,7 @@ def main(argv: list[str] | None = None) -> int:
         failures.append(f"RTF {r:.6f} > {GOAL_RTF}")
     if not args.skip_memory:
         base = next(s.y for s in scenes if s.name == "talkers 15 dB")
-        with tempfile.TemporaryDirectory() as tmp:
-            short, longf = Path(tmp) / "10min.wav", Path(tmp) / "long.wav"
-            write_long(short, 600, base)
-            write_long(longf, 7200, base)
-            m_short, _ = peak_rss_mb(short)
-            m_long, _ = peak_rss_mb(longf)
+        (m_short, _), (m_long, _) = rss_short_and_long(base, 2.0)
         ok = m_long <= m_short + GOAL_MEM_MB
         print(f"ser-segment peak RSS: 10 min {m_short:.1f} MB, 2 h {m_long:.1f} MB "
               f"{'ok' if ok else 'MISSED'}")
