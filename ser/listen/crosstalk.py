@@ -146,4 +146,4 @@ def _db(e: np.ndarray) -> np.ndarray:
     return 10.0 * np.log10(e + 1e-30)
 
 
-__all__ = ["Attribution", "CrossTalk", "MicLevels", "FRAME"]
+__all__ = ["Attribution", "CrossTalk", "MicLevels"]

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ser.audio import SR
 from ser.listen.levels import LOOKAHEAD_FRAMES, LevelStream, frame_energy
 from ser.listen.wearer import WearerGate
 from ser.vad import FRAME, FRAME_SECONDS, GMMVad
@@ -76,4 +75,4 @@ class ListenerStream:
         return self._gate.push(np.concatenate([rows, self._levels.flush(d)]))
 
 
-__all__ = ["Listener", "ListenerStream", "SR"]
+__all__ = ["Listener", "ListenerStream"]
