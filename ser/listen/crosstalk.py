@@ -25,8 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ser.listen.levels import frame_energy
-from ser.vad import FRAME, FRAME_SECONDS
+from ser.listen.levels import FrameEnergies
+from ser.vad import FRAME_SECONDS
 
 KEEP_SECONDS = 120.0
 OWN_MARGIN_DB = 6.0  # own voice: this far above the leaks' sum
@@ -63,7 +63,7 @@ class MicLevels:
         self.keep = int(keep_frames)
         self._e = np.zeros(0)
         self._first = 0  # stream frame index of _e[0]
-        self._tail = np.zeros(0, np.float32)
+        self._energies = FrameEnergies()
 
     @property
     def frames(self) -> int:
@@ -71,10 +71,7 @@ class MicLevels:
         return self._first + len(self._e)
 
     def push(self, chunk: np.ndarray) -> None:
-        buf = np.concatenate([self._tail, np.asarray(chunk, np.float32).reshape(-1)])
-        whole = len(buf) // FRAME * FRAME
-        self._tail = buf[whole:]
-        self._e = np.concatenate([self._e, frame_energy(buf[:whole])])
+        self._e = np.concatenate([self._e, self._energies.push(chunk)])
         drop = len(self._e) - self.keep
         if drop > 0:
             self._e = self._e[drop:]

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ser.listen.levels import LOOKAHEAD_FRAMES, LevelStream, frame_energy
+from ser.listen.levels import LOOKAHEAD_FRAMES, FrameEnergies, LevelStream
 from ser.listen.wearer import WearerGate
-from ser.vad import FRAME, FRAME_SECONDS, GMMVad
+from ser.vad import FRAME_SECONDS, GMMVad
 
 
 class Listener:
@@ -53,25 +53,20 @@ class ListenerStream:
         self._vad = listener.vad.stream()
         self._gate = listener.gate.stream() if listener.gate is not None else None
         self._levels = LevelStream() if self._gate is not None else None
-        self._tail = np.zeros(0, np.float32)  # samples of the frame not yet complete
+        self._energies = FrameEnergies()
 
     def push(self, chunk: np.ndarray) -> np.ndarray:
         chunk = np.asarray(chunk, dtype=np.float32).reshape(-1)
         d = self._vad.push(chunk)
         if self._gate is None:
             return d
-        buf = np.concatenate([self._tail, chunk])
-        whole = len(buf) // FRAME * FRAME
-        self._tail = buf[whole:]
-        return self._gate.push(self._levels.push(frame_energy(buf[:whole]), d))
+        return self._gate.push(self._levels.push(self._energies.push(chunk), d))
 
     def flush(self) -> np.ndarray:
         d = self._vad.flush()
         if self._gate is None:
             return d
-        e = frame_energy(self._tail) if len(self._tail) else np.zeros(0)
-        self._tail = np.zeros(0, np.float32)
-        rows = self._levels.push(e, np.zeros(0, bool))
+        rows = self._levels.push(self._energies.flush(), np.zeros(0, bool))
         return self._gate.push(np.concatenate([rows, self._levels.flush(d)]))
 
 

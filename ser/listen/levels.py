@@ -66,6 +66,25 @@ def frame_energy(y: np.ndarray) -> np.ndarray:
     return e / FRAME
 
 
+class FrameEnergies:
+    """A stream's frame energies: ``push(chunk)`` -> those of the frames it completed,
+    ``flush()`` -> the last, zero-padded frame's (if any)."""
+
+    def __init__(self):
+        self._tail = np.zeros(0, np.float32)  # samples of the frame not yet complete
+
+    def push(self, chunk: np.ndarray) -> np.ndarray:
+        buf = np.concatenate([self._tail, np.asarray(chunk, np.float32).reshape(-1)])
+        whole = len(buf) // FRAME * FRAME
+        self._tail = buf[whole:]
+        return frame_energy(buf[:whole])
+
+    def flush(self) -> np.ndarray:
+        e = frame_energy(self._tail)
+        self._tail = np.zeros(0, np.float32)
+        return e
+
+
 def _window_db(e: np.ndarray, half: int, n: int) -> np.ndarray:
     """10 log10 of the mean of ``e`` over +-half around rows half .. half+n-1.
 

@@ -65,20 +65,13 @@ class WearerGate:
         self._b = (np.asarray(self.b1, np.float64)
                    - (np.asarray(self.mean, np.float64) * inv) @ self.w1).astype(np.float32)
         self._w2 = np.asarray(self.w2, np.float32)
-        # P > threshold  <=>  logit > log(threshold / (1 - threshold))
+        # P > threshold  <=>  the hidden layer's output > log(t / (1 - t)) - b2
         t = min(max(float(self.threshold), 1e-6), 1 - 1e-6)
         self._logit_thr = np.float32(np.log(t / (1 - t)) - float(self.b2))
 
-    def logit(self, x: np.ndarray) -> np.ndarray:
-        """Network output for rows already stacked with their lags (:func:`with_lags`)."""
-        h = np.maximum(x @ self._w + self._b, 0.0)
-        return h @ self._w2 + np.float32(self.b2)
-
-    def p_wearer(self, x: np.ndarray) -> np.ndarray:
-        return 1.0 / (1.0 + np.exp(-self.logit(x).astype(np.float64)))
-
     def decide(self, x: np.ndarray) -> np.ndarray:
-        """The wearer's frames: VAD speech (the ``vad`` column) and P over the threshold."""
+        """The wearer's frames among rows stacked with their lags (:func:`with_lags`):
+        VAD speech (the ``vad`` column) and P(wearer) over the threshold."""
         if len(x) == 0:
             return np.zeros(0, bool)
         h = np.maximum(x @ self._w + self._b, 0.0)
