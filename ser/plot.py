@@ -27,7 +27,7 @@ def plot_arousal(result, out_path: str, threshold: float = 0.5) -> None:
               Patch(color="0.5", alpha=0.25, linewidth=0),
               Line2D([], [], color="grey", linestyle="--", linewidth=0.8)]
     ax.legend(legend, ["p(high), utterance judged high", "p(high), utterance judged low",
-                       "utterance (VAD)", f"decision threshold {threshold:g}"],
+                       "utterance heard", f"decision threshold {threshold:g}"],
               loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=4, fontsize=8, frameon=False)
     ax.set_xlim(0, max(result.duration, 1e-3))
     ax.set_ylim(-0.02, 1.02)
