@@ -643,3 +643,131 @@ def test_the_pddl_model_reports_a_proof_of_no_plan_as_unsolvable(tmp_path):
     with pytest.raises(NoPlan) as e:
         model.plan(model.initial_state(), [], model.goal(), 0.0)
     assert e.value.reason == "unsolvable"
+
+
+# -- pinned by the mutation run (bench/mutation.py) -------------------------------------
+
+class Broken(ToyModel):
+    """Every plan starts with work on a toy that is not there: blocked at once, every time."""
+
+    def plan(self, state, running, goal, now):
+        self.calls += 1
+        return [Step(now, "work", ("gone",), 10.0)]
+
+
+def test_replans_at_one_instant_are_capped_then_the_loop_waits_and_stops_at_max_time():
+    loop, log, summary = run(Broken(), max_time=25.0, retry=10.0, max_replans_per_instant=3)
+    by_instant = {}
+    for e in types(log, "replan"):
+        by_instant[e["t"]] = by_instant.get(e["t"], 0) + 1
+    assert by_instant == {0.0: 3, 10.0: 3, 20.0: 3}  # the 4th at each instant is refused
+    storms = types(log, "replan_storm")
+    assert [(e["t"], e["why"]) for e in storms] == [
+        (t, "4 replans at one instant; waiting") for t in (0.0, 10.0, 20.0)]
+    (stopped,) = types(log, "stopped")
+    assert stopped["why"] == "max_time reached" and stopped["t"] == 20.0
+    assert not summary["completed"] and summary["dispatched"] == 0
+
+
+def test_a_loop_with_nothing_left_to_do_says_so():
+    model = ToyModel()
+    model.goal_reached = lambda state, goal: False  # the plan runs out without the goal
+    loop, log, summary = run(model, max_time=1000.0)
+    (stopped,) = types(log, "stopped")
+    assert stopped["why"] == "nothing left to do" and not summary["completed"]
+
+
+class Lamp:
+    """Actions that may overlap: ``hold`` needs (lamp) over all; ``switch`` turns it off at
+    its end; ``seal`` needs (lamp) at its end. No fluents, no children."""
+
+    def check(self, state, step, when):
+        need = {("hold", OVER_ALL), ("seal", END)}
+        if (step.name, when) in need and ("lamp",) not in state.atoms:
+            return "(lamp)"
+        return None
+
+    def apply(self, state, step, when):
+        if step.name == "switch" and when == END:
+            state.atoms.discard(("lamp",))
+        if step.name == "seal" and when == START:
+            state.atoms.add(("sealing",))
+
+
+def lamp_state():
+    return WorldState({("lamp",)}, {})
+
+
+def test_simulate_finds_an_over_all_condition_broken_by_another_action_end():
+    hold, switch = Step(0.0, "hold", (), 10.0), Step(1.0, "switch", (), 2.0)
+    pred = simulate(Lamp(), lamp_state(), [hold], [switch], 0.5)
+    f = pred.failure
+    assert (f.t, f.step, f.when, f.condition, f.running) == (3.0, hold, OVER_ALL, "(lamp)", True)
+    later = simulate(Lamp(), lamp_state(), [], [Step(0.0, "hold", (), 10.0), switch], 0.0)
+    assert later.failure.running is False and later.failure.t == 3.0
+    fine = simulate(Lamp(), lamp_state(), [], [Step(0.0, "hold", (), 1.0), switch], 0.0)
+    assert fine.failure is None and fine.times == [0.0, 0.0, 1.0, 1.0, 3.0]
+
+
+def test_an_end_condition_that_fails_blocks_the_action_at_its_end_and_undoes_its_start():
+    from planner.loop.dispatch import Dispatcher
+
+    state = lamp_state()
+    d = Dispatcher(Lamp())
+    seal, switch = Step(0.0, "seal", (), 5.0), Step(0.0, "switch", (), 2.0)
+    d.install([seal, switch])
+    assert [(o.kind, o.t, o.step) for o in (d.execute(state), d.execute(state))] == [
+        ("dispatch", 0.0, seal), ("dispatch", 0.0, switch)]
+    assert ("sealing",) in state.atoms
+    assert (d.execute(state).kind, ("lamp",) in state.atoms) == ("end", False)
+    out = d.execute(state)
+    assert (out.kind, out.t, out.step, out.condition) == ("blocked", 5.0, seal, "(lamp)")
+    assert ("sealing",) not in state.atoms and d.idle
+
+
+def test_actions_ending_together_end_in_the_order_they_started():
+    from planner.loop.dispatch import Dispatcher
+
+    state = lamp_state()
+    d = Dispatcher(Lamp())
+    steps = [Step(0.0, "hold", ("a",), 4.0), Step(1.0, "hold", ("b",), 3.0),
+             Step(2.0, "hold", ("c",), 2.0)]
+    d.install(steps)
+    order = [(o.kind, o.t, o.step.args[0]) for o in (d.execute(state) for _ in range(6))]
+    assert order == [("dispatch", 0.0, "a"), ("dispatch", 1.0, "b"), ("dispatch", 2.0, "c"),
+                     ("end", 4.0, "a"), ("end", 4.0, "b"), ("end", 4.0, "c")]
+
+
+SHOP = """(define (domain shop) (:requirements :durative-actions :timed-initial-literals)
+  (:predicates (open) (bought))
+  (:durative-action buy :parameters () :duration (= ?duration 2)
+    :condition (at start (open)) :effect (at end (bought))))"""
+
+
+def test_the_pddl_model_applies_timed_literals_due_by_a_step(tmp_path):
+    from planner.loop.pddl_model import PddlModel
+
+    (tmp_path / "d.pddl").write_text(SHOP)
+    (tmp_path / "p.pddl").write_text(
+        "(define (problem p) (:domain shop) (:init (at 5 (open)) (at 9 (not (open))))"
+        " (:goal (bought)))")
+    model = PddlModel.from_files(tmp_path / "d.pddl", tmp_path / "p.pddl")
+    early = model.initial_state()
+    assert model.check(early, Step(1.0, "buy", (), 2.0), START) == "(open)"
+    assert early.timed_done == 0
+    state = model.initial_state()
+    assert model.check(state, Step(6.0, "buy", (), 2.0), START) is None
+    assert state.timed_done == 1 and ("open",) in state.atoms
+    model.apply(state, Step(9.5, "buy", (), 0.0), START)  # past the second literal too
+    assert state.timed_done == 2 and ("open",) not in state.atoms
+
+
+def test_safe_steps_for_children_equally_off_are_ordered_by_label(paper_model):
+    state = paper_model.initial_state()
+    for c in ("c1", "c2"):
+        for name in ("pleasure", "arousal", "dominance"):
+            if (name, c) in state.fluents:
+                state.fluents[(name, c)] = -0.1
+    # c1 and c2 tie on P + A + D (-0.3 each) and on the action: the label breaks the tie
+    labels = [s.label for s in paper_model.safe_steps(state, 0.0)]
+    assert labels == ["(improve-boredom c1)", "(improve-boredom c2)", "(maintain-happiness c3)"]
