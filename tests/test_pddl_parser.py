@@ -95,6 +95,9 @@ def test_social_domain_roundtrip():
     ("(:predicates (p))(:durative-action a :parameters () :duration (= 5 ?duration) "
      ":condition (at start (p)) :effect (at end (p)))", (7, 66),
      "a duration constraint must start with ?duration"),
+    ("(:predicates (p))(:durative-action a :parameters () :duration (<= ?duration (+ 1 (- ?duration))) "
+     ":condition (at start (p)) :effect (at end (p)))", (7, 77),
+     "a duration constraint's bound cannot use ?duration"),
     ("(:predicates (p ?x))(:action a :parameters (?y) :precondition (p (q)) :effect (p ?y))",
      (7, 66),
      "expected a term, found a list"),

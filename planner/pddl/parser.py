@@ -399,7 +399,18 @@ def _duration(s: _Scope, node, variables, when: str = "start") -> tuple[ast.Dura
         raise s.error(node, "expected (= ?duration E), (<= ?duration E) or (>= ?duration E)")
     if s.word(node[1], "?duration") != "?duration":
         raise s.error(node[1], "a duration constraint must start with ?duration")
-    return (ast.DurationConstraint(op, s.expr(node[2], variables, durative=True), when),)
+    bound = s.expr(node[2], variables, durative=True)
+    if _reads_duration(bound):  # a bound that moves with the duration bounds nothing
+        raise s.error(node[2], "a duration constraint's bound cannot use ?duration")
+    return (ast.DurationConstraint(op, bound, when),)
+
+
+def _reads_duration(e: ast.NumExpr) -> bool:
+    if isinstance(e, ast.DurationVar):
+        return True
+    if isinstance(e, ast.BinaryOp):
+        return _reads_duration(e.left) or _reads_duration(e.right)
+    return isinstance(e, ast.Negate) and _reads_duration(e.expr)
 
 
 def parse_problem(text: str, source: str = "<problem>", domain: ast.Domain | None = None) -> ast.Problem:
