@@ -243,3 +243,39 @@ def test_non_linear_continuous_change_is_refused_not_approximated():
         ground(domain, problem)
     r = validate(domain, problem, "0.000: (charge base) [2.000]\n")
     assert not r.valid and r.kind == "unsupported" and "(battery)" in r.failure
+
+
+SHELF = """(define (domain shelf)
+ (:requirements :typing :durative-actions :numeric-fluents :universal-preconditions
+                :negative-preconditions :disjunctive-preconditions)
+ (:types book)
+ (:predicates (dusted ?b - book) (shelved))
+ (:functions (level))
+ (:action dust :parameters (?b - book) :precondition (not (dusted ?b)) :effect (dusted ?b))
+ (:action bump :parameters () :precondition (or (< (level) 2) (shelved))
+  :effect (increase (level) 1))
+ (:durative-action shelve :parameters () :duration (= ?duration 3)
+  :condition (and (forall (?b - book) (at start (dusted ?b))) (at start (not (= (level) 1))))
+  :effect (at end (shelved))))"""
+
+
+def test_a_forall_over_timed_conditions_and_a_negated_equality_ground_and_validate():
+    """``(forall (?b) (at start ...))`` above the timing, and ``(not (= (level) 1))``, which
+    grounds to a disjunction (< or >): the ground task, the planner and the validator agree."""
+    domain = parse_domain(SHELF, "shelf.pddl")
+    problem = parse_problem("(define (problem p) (:domain shelf) (:objects b1 b2 - book)"
+                            " (:init (= (level) 1)) (:goal (shelved)))", "p.pddl", domain)
+    task = ground(domain, problem)
+    shelve = next(a for a in task.actions if a.name == "shelve").start.condition
+    dusted = frozenset(task.atom_index[("dusted", b)] for b in ("b1", "b2"))
+    one = frozenset({task.atom_index[("dusted", "b1")]})
+    assert [shelve.test(atoms, (level,)) for atoms, level in
+            [(dusted, 2.0), (dusted, 0.0), (dusted, 1.0), (one, 2.0)]] == [True, True, False, False]
+    p = plan(task, time_limit=10.0)
+    assert validate(domain, problem, p).valid and check(task, happenings_of(task, p)) is None
+    steps = "0.000: (dust b1)\n0.001: (dust b2)\n0.002: (bump)\n0.003: (shelve) [3.000]\n"
+    assert validate(domain, problem, steps).valid
+    no_bump = validate(domain, problem, steps.replace("0.002: (bump)\n", ""))
+    assert no_bump.kind == "condition" and "(not (= (level) 1))" in no_bump.failure
+    undusted = validate(domain, problem, steps.replace("0.001: (dust b2)\n", ""))
+    assert undusted.kind == "condition" and "(dusted b2)" in undusted.failure

@@ -463,3 +463,17 @@ def test_reads_inside_an_implication_and_total_time_outside_the_metric():
     # an instantaneous step whose precondition is false
     assert validate(*_reads(), "1.0: (on a)\n2.0: (dark b)\n").failure == (
         "2.000: (dark b): precondition (not (lit)) is false")
+
+
+def test_an_observation_within_tolerance_of_an_end_is_simultaneous_with_it(paper):
+    """VAL's grouping: within tolerance/10 of the end (350.010) the observation happens with
+    the end, where the over-all condition no longer binds; just before, it binds."""
+    from planner.validate import TOLERANCE
+
+    end = 340.010 + 10.0
+    for o, valid in ((end - TOLERANCE / 10, True), (end - TOLERANCE / 5, False)):
+        seen = [(o, ("arousal", "c1"), -0.3), (end + TOLERANCE / 2, ("arousal", "c1"), 0.5)]
+        r = validate(*paper, PAPER_PLAN, observations=seen)
+        assert r.valid == valid, (o, r.failure)
+        if not valid:
+            _fails(r, "invariant", "improve-distress c1", "observation")
