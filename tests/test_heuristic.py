@@ -128,3 +128,35 @@ def test_numeric_effects_repeat_until_a_condition_is_reached_up_to_the_cap(n, h_
     got = RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])
     assert got[:2] == (h_ff, h_time)
     assert _names(task, got[4]) == (["fill ", "finish "] if h_ff < INF else [])
+
+
+SHARE = """(define (domain share) (:requirements :fluents)
+ (:predicates (a-done) (b-done)) (:functions (calm))
+ (:action a :parameters () :precondition (>= (calm) 0) :effect (and (a-done) (decrease (calm) 1)))
+ (:action b :parameters () :precondition (>= (calm) 0) :effect (b-done)))"""
+
+
+@pytest.mark.parametrize("goal, h_ff, relaxed", [("(and (a-done) (b-done))", 3.0, ["a ", "b "]),
+                                                ("(a-done)", 1.0, ["a "])])
+def test_a_harm_counts_when_another_relaxed_action_needs_the_condition(goal, h_ff, relaxed):
+    # a takes calm from 0.5 to -0.5. With b in the relaxed plan, b's (>= (calm) 0) may come
+    # after a: one more action to restore it (1 / (0 harms survived + 1)). With a alone, a's
+    # own precondition is judged before its effect: no threat.
+    task = _ground(SHARE, f"(define (problem p) (:domain share) (:init (= (calm) 0.5)) (:goal {goal}))")
+    got = RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])
+    assert got[0] == h_ff and _names(task, got[4]) == relaxed
+
+
+DRIVE = """(define (domain drive) (:requirements :fluents :durative-actions :duration-inequalities)
+ (:predicates (there)) (:functions (battery))
+ (:durative-action drive :parameters () :duration (<= ?duration 10)
+  :condition (at start (>= (battery) (* 2 ?duration)))
+  :effect (and (at end (there)) (at end (decrease (battery) (* 2 ?duration))))))"""
+
+
+@pytest.mark.parametrize("battery, h", [(6.0, (1.0, 0.001)), (0.0, (INF, INF))])
+def test_a_condition_on_the_duration_is_relaxed_over_every_duration_from_the_shortest(battery, h):
+    # (>= (battery) (* 2 ?duration)) for some duration in [0.001, inf): battery >= 0.002
+    task = _ground(DRIVE, f"(define (problem p) (:domain drive) (:init (= (battery) {battery}))"
+                          " (:goal (there)))")
+    assert RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])[:2] == h
