@@ -262,3 +262,29 @@ def test_overdue_running_action_ends_now():
                   (Running("comfort", ("c2",), 0.0, 20.0),))
     p = plan(task, state=state, time_limit=5)
     assert p.steps and all(s.time >= 25.0 for s in p.steps)
+
+
+BELL = """(define (domain bell) (:requirements :durative-actions :negative-preconditions)
+ (:predicates (rung) (quiet) (heard))
+ (:durative-action ring :parameters () :duration (= ?duration 3)
+  :condition (at start (quiet)) :effect (and (at start (not (quiet))) (at end (rung))))
+ (:durative-action listen :parameters () :duration (= ?duration 1)
+  :condition (at start (not (quiet))) :effect (at end (heard))))"""
+BELL_PROBLEM = "(define (problem p) (:domain bell) (:init (quiet)) (:goal (and (rung) (heard))))"
+
+
+@pytest.mark.parametrize("anytime", [False, True])
+def test_a_plan_keeps_epsilon_from_an_action_started_at_the_states_own_time(anytime):
+    """Replanning at the instant ring started (it took (quiet) away): listen reads (quiet),
+    so it may start EPSILON later, not with ring's start (the validator agrees)."""
+    from planner.validate import validate
+
+    task = _task(BELL, BELL_PROBLEM)
+    state = State(5.0, frozenset(), {}, (Running("ring", (), 5.0, 3.0),))
+    p = plan(task, state=state, time_limit=1.0 if anytime else 5.0, anytime=anytime)
+    assert [(s.name, s.time) for s in p.steps] == [("listen", pytest.approx(5.001))]
+    d = parse_domain(BELL, "bell.pddl")
+    pr = parse_problem(BELL_PROBLEM, "p.pddl", d)
+    whole = "5.000: (ring) [3.000]\n" + p.to_ipc()
+    assert validate(d, pr, whole).valid
+    assert not validate(d, pr, whole.replace("5.001: (listen)", "5.000: (listen)")).valid

@@ -60,8 +60,10 @@ class Draft:
 class Polisher:
     """Post-optimises plans of one task from one state (see module doc)."""
 
-    def __init__(self, task: Task, atoms, values, running=(), now: float = 0.0, til_from: int = 0):
+    def __init__(self, task: Task, atoms, values, running=(), now: float = 0.0, til_from: int = 0,
+                 recent=()):
         self.task, self.atoms, self.values, self.now = task, atoms, values, now
+        self.recent = tuple(recent)  # happenings just before ``now`` (see schedule.compress)
         self.til_from = til_from  # timed literals before this one have happened
         self.running = list(running)  # (end, action, duration)
         self.fixed: list[Happening] = []  # ends of the running actions, in sequence order
@@ -117,8 +119,9 @@ class Polisher:
     def evaluate(self, d: Draft):
         """(makespan, timed happenings) or None when the draft is not a valid plan."""
         self.checks += 1
-        seq = compress(self.task, self.happenings(d), self.now)
-        if check(self.task, seq, self.atoms, self.values, self.running, self.til_from) is not None:
+        seq = compress(self.task, self.happenings(d), self.now, self.recent)
+        if check(self.task, seq, self.atoms, self.values, self.running, self.til_from,
+                 self.recent) is not None:
             return None
         return max([h.time + (h.duration if h.kind == "start" else 0.0) for h in seq if h.kind != "til"]
                    + [self.now]), seq
@@ -177,7 +180,7 @@ class Polisher:
         margin, strict), phase 0 before the happening's effects, 1 after them.
         """
         task = self.task
-        seq = compress(task, self.happenings(d), self.now)
+        seq = compress(task, self.happenings(d), self.now, self.recent)
         ranks = sorted(range(len(seq)), key=lambda i: seq[i].time)
         atoms, values = self.atoms, self.values
         active: dict[int, float] = {a: dur for _, a, dur in self.running}

@@ -70,16 +70,30 @@ def _resources(task: Task):
     return of
 
 
-def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happening]:
+def _separated(t: float) -> float:
+    return t + (EPSILON if _on_grid(t) else EPSILON + 1e-6)
+
+
+def compress(task: Task, seq: list[Happening], now: float = 0.0, recent=()) -> list[Happening]:
     """Earliest start times that keep every interfering pair in order (see module doc).
 
     Two snaps interfere when one writes what the other reads or writes, so the latest
     interfering predecessor of a happening is found per resource: the latest writer of
     each resource it reads or writes, and the latest reader of each resource it writes.
+    ``recent``: (time, action, kind) of happenings just before ``now`` (a start at the
+    state's own time): the plan keeps EPSILON from those it interferes with.
     """
     n = len(seq)
     of = _resources(task)
     res = [of(h) for h in seq]
+    seed_w: dict[int, float] = {}
+    seed_r: dict[int, float] = {}
+    for t, i, kind in recent:
+        reads, writes = of(Happening(kind, i, t, 0.0))
+        for x in reads:
+            seed_r[x] = max(seed_r.get(x, -math.inf), _separated(t))
+        for x in writes:
+            seed_w[x] = max(seed_w.get(x, -math.inf), _separated(t))
     after: dict[int, tuple[int, float]] = {}  # end j -> (its start, duration)
     before: dict[int, tuple[int, float]] = {}  # start i -> (its end, duration)
     open_starts: dict[int, list[int]] = {}
@@ -95,8 +109,8 @@ def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happeni
     ends = [h.kind == "end" for h in seq]
     for _ in range(4 * n + 4):
         changed = False
-        last_w: dict[int, float] = {}  # resource -> latest (time + separation) of a writer
-        last_r: dict[int, float] = {}
+        last_w = dict(seed_w)  # resource -> latest (time + separation) of a writer
+        last_r = dict(seed_r)
         for j in range(n):
             reads, writes = res[j]
             if not fixed[j]:
@@ -122,8 +136,7 @@ def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happeni
                     lb = ceil_ms(lb)
                 if lb > times[j] + 1e-12:
                     times[j], changed = lb, True
-            t = times[j]
-            s = t + (EPSILON if _on_grid(t) else EPSILON + 1e-6)
+            s = _separated(times[j])
             for x in reads:
                 if s > last_r.get(x, -math.inf):
                     last_r[x] = s
@@ -137,11 +150,13 @@ def compress(task: Task, seq: list[Happening], now: float = 0.0) -> list[Happeni
     return [Happening(h.kind, h.action, t, h.duration, h.fixed) for h, t in zip(seq, times)]
 
 
-def check(task: Task, seq: list[Happening], atoms=None, values=None, running=(), til_from: int = 0) -> str | None:
+def check(task: Task, seq: list[Happening], atoms=None, values=None, running=(), til_from: int = 0,
+          recent=()) -> str | None:
     """None if the timed happenings are valid from the given state, else the first failure.
 
     ``running``: (end_time, action, duration) of actions already running at the start;
-    timed literals from ``til_from`` on that ``seq`` lacks are added at their times.
+    timed literals from ``til_from`` on that ``seq`` lacks are added at their times;
+    ``recent``: happenings just before, as for :func:`compress` (for EPSILON separation).
     Continuous change moves the fluents between happenings; over-all conditions are
     checked at both ends of each interval (the change is linear).
     """
@@ -152,7 +167,7 @@ def check(task: Task, seq: list[Happening], atoms=None, values=None, running=(),
     seq = list(seq) + [Happening("til", k, task.tils[k][0], 0.0, fixed=True)
                        for k in range(til_from, len(task.tils)) if k not in have]
     events = sorted(seq, key=lambda h: h.time)
-    last: list[tuple[float, object]] = []
+    last: list[tuple[float, object]] = [(t, _snap_of(task, Happening(k, i, t, 0.0))) for t, i, k in recent]
     clock = events[0].time if events else 0.0
     for h in events:
         snap = _snap_of(task, h)

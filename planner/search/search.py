@@ -453,8 +453,8 @@ def _finish_seq(task, root, fixed, goal) -> tuple[list[Happening], float]:
     # the ends of actions already running belong in the sequence, at their place
     run = [(e, a, d) for e, a, d, _ in root.running]
     full = _merge_fixed(seq, fixed)
-    squeezed = compress(task, full, root.time)
-    if check(task, squeezed, root.atoms, root.values, run, root.til) is None:
+    squeezed = compress(task, full, root.time, root.recent)
+    if check(task, squeezed, root.atoms, root.values, run, root.til, root.recent) is None:
         full = squeezed
     return full, max([h.time + (h.duration if h.kind == "start" else 0) for h in full if h.kind != "til"]
                      + [root.time])
@@ -556,7 +556,8 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     searcher = Searcher(task)
     root, fixed = _root(task, state)
     run = [(e, a, d) for e, a, d, _ in root.running]
-    polisher = Polisher(task, root.atoms, root.values, run, root.time, til_from=root.til)
+    polisher = Polisher(task, root.atoms, root.values, run, root.time, til_from=root.til,
+                        recent=root.recent)
     best: list = []  # [makespan, Plan, seq]
     last_gain = [t0]
     stats: dict = {}
@@ -581,7 +582,8 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
         try:
             seq = sorted(happenings_of(task, incumbent, run), key=lambda h: (h.time, h.kind != "end"))
             got = polisher.evaluate(polisher.draft(seq))
-            why = None if got is not None else check(task, seq, root.atoms, root.values, run, root.til)
+            why = None if got is not None else check(task, seq, root.atoms, root.values, run, root.til,
+                                                     root.recent)
         except (ValueError, KeyError, IndexError) as exc:  # an action the task lacks, an end without start
             got, why = None, str(exc)
         if got is None:
