@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from planner.ground import ground
@@ -11,6 +13,7 @@ from planner.search import Unsolvable, plan
 from planner.search.schedule import Happening, check, happenings_of
 from planner.state import Running, State
 
+FEATURES = Path(__file__).parent / "pddl_features"
 SQUIRREL = """
 (define (domain mini_squirrel)
  (:requirements :typing :durative-actions :duration-inequalities :numeric-fluents :negative-preconditions)
@@ -288,3 +291,39 @@ def test_a_plan_keeps_epsilon_from_an_action_started_at_the_states_own_time(anyt
     whole = "5.000: (ring) [3.000]\n" + p.to_ipc()
     assert validate(d, pr, whole).valid
     assert not validate(d, pr, whole.replace("5.001: (listen)", "5.000: (listen)")).valid
+
+
+CHARGE = """(define (domain charge) (:requirements :durative-actions :duration-inequalities :numeric-fluents)
+ (:predicates (gone)) (:functions (battery) (reserve))
+ (:durative-action charge :parameters () :duration (and (>= ?duration 1) (<= ?duration 50))
+  :effect (at end (increase (battery) (* 2 ?duration))))
+ (:action go :parameters () :precondition (>= (+ (battery) (reserve)) 30) :effect (gone))
+ (:action save :parameters () :precondition (gone) :effect (increase (reserve) 1)))"""
+
+
+@pytest.mark.parametrize("reserve, durations", [(10.0, [1.0, 10.0, 50.0]), (24.0, [1.0, 3.0, 50.0])])
+def test_candidate_durations_reach_a_threshold_on_two_fluents_exactly(reserve, durations):
+    # go needs battery + reserve >= 30 (both change): charging 2/s from 0 reaches it after
+    # (30 - reserve) / 2 s; the bounds 1 and 50 are candidates too
+    from planner.search.search import Searcher
+
+    task = _task(CHARGE, "(define (problem p) (:domain charge)"
+                         f" (:init (= (battery) 0) (= (reserve) {reserve})) (:goal (gone)))")
+    charge = task.action_index[("charge", ())]
+    assert Searcher(task).durations(charge, task.init_values) == durations
+
+
+def test_an_at_end_duration_bound_limits_the_candidate_durations_and_the_checker():
+    # cook soup takes >= 8 (at start) and <= the patience read at its end (6; 9 after a joke)
+    from planner.search.search import Searcher
+
+    task = ground(*load(FEATURES / "durations-domain.pddl", FEATURES / "durations-1.pddl"))
+    cook, joke = task.action_index[("cook", ("soup",))], task.action_index[("entertain", ())]
+    searcher, values = Searcher(task), list(task.init_values)
+    assert searcher.durations(cook, task.init_values) == []
+    values[task.fluent_index[("patience",)]] = 9.0
+    assert searcher.durations(cook, tuple(values)) == [8.0, 9.0]
+    alone = [Happening("start", cook.index, 0.0, 8.0), Happening("end", cook.index, 8.0, 8.0)]
+    assert check(task, alone) == "(cook soup) duration 8.0 breaks an at-end duration constraint"
+    helped = alone + [Happening("start", joke.index, 0.0, 1.0), Happening("end", joke.index, 1.0, 1.0)]
+    assert check(task, helped) is None
