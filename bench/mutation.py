@@ -16,12 +16,15 @@ in proportion to its mutant count, at least MIN_PER_MODULE, drawn with a fixed s
 Prints the score per module and every surviving mutant with its diff; exits 1 when the goal
 (>= 85 % killed overall, >= 75 % in each module) is missed. Mutants that are equivalent (the
 same behaviour; no test can kill them) are listed in bench/mutation_equivalent.md with the
-reason, and are left out of the score.
+reason and the fingerprint of the mutant's diff, and are left out of the score only while
+that fingerprint still matches (code moves mutant names: a line whose name now points at
+another mutation is reported as stale and the mutant is scored like any other).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -77,15 +80,16 @@ GOAL_OVERALL, GOAL_MODULE = 0.85, 0.75
 KILLED = {"killed", "timeout", "segfault"}
 
 
-def _equivalent() -> dict[str, str]:
-    """Mutant name -> reason, from the committed list of equivalent mutants."""
-    out: dict[str, str] = {}
+def _equivalent() -> dict[str, tuple[str, str]]:
+    """Mutant name -> (diff fingerprint, reason), from the committed list of equivalent mutants."""
+    out: dict[str, tuple[str, str]] = {}
     if EQUIVALENT.exists():
         for line in EQUIVALENT.read_text().splitlines():
-            m = re.match(r"^- `([^`]+)`: (.+)$", line.strip())
+            m = re.match(r"^- `([^`]+)` \[([0-9a-f]{8})\]: (.+)$", line.strip())
             if m:
-                out[m.group(1)] = m.group(2)
+                out[m.group(1)] = (m.group(2), m.group(3))
     return out
+
 
 
 def _scratch(module: str, root: Path = SCRATCH) -> Path:
@@ -165,11 +169,13 @@ def _status(code: int | None) -> str:
     return status_by_exit_code[code]
 
 
-def _diff(work: Path, name: str) -> str:
+def _diff(work: Path, name: str) -> tuple[str, str]:
+    """(the changed lines, for people; a fingerprint of the change with its context lines)."""
     out = subprocess.run(["mutmut", "show", name], cwd=work, env=_env(), text=True,
                          capture_output=True).stdout
-    lines = [ln for ln in out.splitlines() if ln[:1] in "+-" and not ln.startswith(("+++", "---"))]
-    return " | ".join(ln.strip() for ln in lines)[:300]
+    body = [ln for ln in out.splitlines() if ln[:1] in " +-" and not ln.startswith(("+++", "---"))]
+    changed = " | ".join(ln.strip() for ln in body if ln[:1] in "+-")
+    return changed, hashlib.sha1("\n".join(body).encode()).hexdigest()[:8]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -203,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{sum(map(len, chosen.values()))} (seed {args.seed})", flush=True)
 
     results: dict[str, dict[str, str]] = {}
+    diffs: dict[str, tuple[str, str]] = {}  # name -> (changed lines, fingerprint)
     for m in modules:
         if not chosen[m]:
             continue
@@ -212,13 +219,18 @@ def main(argv: list[str] | None = None) -> int:
                            cwd=works[m], env=_env(), stdout=log, stderr=subprocess.STDOUT)
         codes = _meta(works[m])
         results[m] = {n: _status(codes.get(n)) for n in chosen[m]}
+        for n, s in results[m].items():
+            if n in equivalent or s not in KILLED:
+                diffs[n] = _diff(works[m], n)
+    excluded = {n for n, (_, fp) in diffs.items() if n in equivalent and fp == equivalent[n][0]}
+    stale = sorted(n for n in diffs if n in equivalent and n not in excluded)
 
     print(f"\n{'module':18} {'sampled':>7} {'equiv':>5} {'killed':>6} {'survived':>8} {'score':>6}")
     tot_k = tot_n = 0
     ok = True
     survivors: list[tuple[str, str, str]] = []
     for m, res in results.items():
-        scored = {n: s for n, s in res.items() if n not in equivalent}
+        scored = {n: s for n, s in res.items() if n not in excluded}
         k = sum(s in KILLED for s in scored.values())
         n = len(scored)
         tot_k, tot_n = tot_k + k, tot_n + n
@@ -233,10 +245,18 @@ def main(argv: list[str] | None = None) -> int:
           f"{100 * overall:5.1f}%")
     print(f"goal: >= {100 * GOAL_OVERALL:.0f} % overall, >= {100 * GOAL_MODULE:.0f} % per module: "
           f"{'met' if ok else 'MISSED'}; {time.monotonic() - t0:.0f} s wall")
+    if excluded:
+        print("\nequivalent mutants left out (bench/mutation_equivalent.md):")
+        for name in sorted(excluded):
+            print(f"{name}\t{equivalent[name][1]}")
+    if stale:
+        print("\nstale equivalence lines (the name now points at another mutation; scored):")
+        for name in stale:
+            print(f"{name}\t[{diffs[name][1]}]\t{diffs[name][0][:300]}")
     if survivors:
-        print("\nsurviving mutants (module, name, status, diff):")
+        print("\nsurviving mutants (module, name, status, [fingerprint], diff):")
         for m, name, s in survivors:
-            print(f"{m}\t{name}\t{s}\t{_diff(works[m], name)}")
+            print(f"{m}\t{name}\t{s}\t[{diffs[name][1]}]\t{diffs[name][0][:300]}")
     return 0 if ok else 1
 
 
