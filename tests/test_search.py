@@ -327,3 +327,67 @@ def test_an_at_end_duration_bound_limits_the_candidate_durations_and_the_checker
     assert check(task, alone) == "(cook soup) duration 8.0 breaks an at-end duration constraint"
     helped = alone + [Happening("start", joke.index, 0.0, 1.0), Happening("end", joke.index, 1.0, 1.0)]
     assert check(task, helped) is None
+
+
+PLATEAU = """(define (domain plateau) (:requirements :strips :negative-preconditions)
+ (:predicates (on ?s) (a) (b))
+ (:action flip :parameters (?s) :precondition (not (on ?s)) :effect (on ?s))
+ (:action flop :parameters (?s) :precondition (on ?s) :effect (not (on ?s)))
+ (:action make-a :parameters () :precondition (not (a)) :effect (and (a) (not (b))))
+ (:action make-b :parameters () :precondition (not (b)) :effect (and (b) (not (a)))))"""
+
+
+def test_best_first_search_alternates_its_queues_and_boosts_the_preferred_one(monkeypatch):
+    """The dual-queue policy (as in Fast Downward): pop the preferred-operator queue and the
+    regular queue in turn, the preferred one alone for 1000 expansions after each new best h,
+    the other when one is empty. (a) and (b) exclude each other, so the search exhausts
+    3 x 2^9 states, most of them long after its last improvement (at the 9th expansion)."""
+    import heapq
+    import time
+
+    from planner.search import search as S
+
+    switches = [f"s{i}" for i in range(9)]
+    ons = " ".join(f"(on {s})" for s in switches)
+    task = _task(PLATEAU, f"(define (problem p) (:domain plateau) (:objects {' '.join(switches)})"
+                          f" (:init) (:goal (and (a) (b) {ons})))")
+    events, queues = [], []  # queues: [regular, preferred] as eager first pushes to them
+
+    class Recorder:
+        def heappush(self, q, item):
+            if not any(q is x for x in queues):
+                queues.append(q)
+            heapq.heappush(q, item)
+
+        def heappop(self, q):
+            sizes = [len(x) for x in queues] + [0]
+            events.append(("pop", int(q is queues[0]), sizes[0], sizes[1]))  # 1: regular
+            return heapq.heappop(q)
+
+    searcher = S.Searcher(task)
+    evaluate = searcher.evaluate
+
+    def recorded(node):
+        h = evaluate(node)
+        events.append(("eval", h[0]))
+        return h
+
+    searcher.evaluate = recorded
+    monkeypatch.setattr(S, "heapq", Recorder())
+    goal, exhausted = searcher.eager(S._root(task, None)[0], time.monotonic() + 600)
+    assert goal is None and exhausted
+    best, boost, turn, pops = None, 0, 0, []
+    for kind, *x in events:
+        if kind == "eval":
+            if best is None or x[0] < best:
+                best, boost = x[0], (0 if best is None else 1000)
+            continue
+        turn += 1
+        use = 0 if x[2] and (boost > 0 or turn % 2 == 0) else 1
+        if not (x[1], x[2])[1 - use]:
+            use = 1 - use
+        pops.append((x[0], use))
+        boost = max(0, boost - 1)
+    used = [u for u, _ in pops]
+    assert len(pops) > 4000 and 1000 < sum(used) < len(pops) - 1000  # both queues well used
+    assert used == [e for _, e in pops]
