@@ -391,3 +391,66 @@ def test_best_first_search_alternates_its_queues_and_boosts_the_preferred_one(mo
     used = [u for u, _ in pops]
     assert len(pops) > 4000 and 1000 < sum(used) < len(pops) - 1000  # both queues well used
     assert used == [e for _, e in pops]
+
+
+WARM = """(define (domain warm) (:requirements :durative-actions :negative-preconditions)
+ (:predicates (on ?s) (a) (b))
+ (:durative-action flip :parameters (?s) :duration (= ?duration 1)
+  :condition (at start (not (on ?s))) :effect (at end (on ?s)))
+ (:durative-action flop :parameters (?s) :duration (= ?duration 2)
+  :condition (at start (on ?s)) :effect (at end (not (on ?s))))
+ (:action make-a :parameters () :precondition (not (a)) :effect (and (a) (not (b))))
+ (:action make-b :parameters () :precondition (not (b)) :effect (and (b) (not (a)))))"""
+
+
+@pytest.mark.parametrize("goal, end_seen", [
+    ("(and (a) (b))", (False, True, False)),  # a flip's end is no help: not preferred
+    ("(and (a) (b) (on s0))", (True, True, True)),  # the relaxed plan needs the running flip
+])
+def test_the_preferred_queue_holds_the_children_of_preferred_operators(monkeypatch, goal, end_seen):
+    """A child joins the preferred queue when it starts an action of its parent's preferred
+    set, or ends a running action when the relaxed plan needs one (or has no preferred start).
+    (a) and (b) exclude each other: the search exhausts the space."""
+    import heapq
+    import time
+
+    from planner.search import search as S
+
+    task = _task(WARM, "(define (problem p) (:domain warm) (:objects s0) (:init)"
+                          f" (:goal {goal}))")
+    events, queues = [], []
+
+    class Recorder:
+        def heappush(self, q, item):
+            if not any(q is x for x in queues):
+                queues.append(q)
+            events.append(("push", int(q is queues[0])))  # 1: regular
+            heapq.heappush(q, item)
+
+        def heappop(self, q):
+            return heapq.heappop(q)
+
+    searcher = S.Searcher(task)
+    evaluate, h_of = searcher.evaluate, {}
+
+    def recorded(node):
+        h = h_of[id(node)] = evaluate(node)
+        events.append(("eval", node))
+        return h
+
+    searcher.evaluate = recorded
+    monkeypatch.setattr(S, "heapq", Recorder())
+    goal, exhausted = searcher.eager(S._root(task, None)[0], time.monotonic() + 600)
+    assert goal is None and exhausted
+    got, want, kinds = [], [], set()
+    for k, (kind, x) in enumerate(events):
+        if kind != "eval" or x.parent is None or k + 1 >= len(events) or events[k + 1][0] != "push":
+            continue
+        h, step = h_of[id(x.parent)], x.step
+        got.append(k + 2 < len(events) and events[k + 2] == ("push", 0))
+        if step[0] in ("end", "til"):
+            want.append(bool(h[3] or not h[2]))
+            kinds.add((want[-1], bool(h[2]), bool(h[3])))  # (preferred, preferred starts, needed)
+        else:
+            want.append(step[1] in set(h[2]))
+    assert got == want and end_seen in kinds and sum(got) > 100
