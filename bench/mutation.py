@@ -63,7 +63,7 @@ TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
                         FEATURES]),
     "planner.search": (["planner/search/*.py"],
                        ["tests/test_search.py", "tests/test_heuristic.py", "tests/test_schedule.py",
-                        "tests/test_squirrel_domain.py", FEATURES]),
+                        "tests/test_postopt.py", "tests/test_squirrel_domain.py", FEATURES]),
     "planner.validate": (["planner/validate.py"],
                          ["tests/test_validate.py", "tests/test_squirrel_domain.py", FEATURES]),
     "planner.loop": (["planner/loop/*.py"], ["tests/test_loop.py", "tests/test_hookup.py"]),
