@@ -642,7 +642,8 @@ def test_the_pddl_model_reports_a_proof_of_no_plan_as_unsolvable(tmp_path):
     model = PddlModel.from_files(str(domain), str(problem))
     with pytest.raises(NoPlan) as e:
         model.plan(model.initial_state(), [], model.goal(), 0.0)
-    assert e.value.reason == "unsolvable"
+    assert e.value.reason == "unsolvable" and str(e.value).startswith("unsolvable: ")
+    assert len(str(e.value)) > len("unsolvable: ")  # the planner's own words follow
 
 
 # -- pinned by the mutation run (bench/mutation.py) -------------------------------------
@@ -771,3 +772,74 @@ def test_safe_steps_for_children_equally_off_are_ordered_by_label(paper_model):
     # c1 and c2 tie on P + A + D (-0.3 each) and on the action: the label breaks the tie
     labels = [s.label for s in paper_model.safe_steps(state, 0.0)]
     assert labels == ["(improve-boredom c1)", "(improve-boredom c2)", "(maintain-happiness c3)"]
+
+
+def test_the_timeline_rebuilds_actions_and_pad_series_from_a_log():
+    from planner.loop.timeline import actions, series
+
+    loop, log, summary = run(ToyModel(), failures=["work@15"])
+    spans = actions(log.events)
+    assert [(a, s, e, o) for a, s, e, o in spans][:3] == [
+        ("(work t1)", 0.0, 10.0, "done"), ("(work t2)", 10.001, 15.0, "failed"),
+        ("(work t2)", 15.0, 25.0, "done")]
+    assert spans[-1][3] == "done" and spans[-1][2] == log.events[-1]["t"]
+    events = [{"t": 0.0, "type": "start", "fluents": {"arousal c1": 0.4, "pleasure c1": 0.5}},
+              {"t": 2.0, "type": "dispatch", "action": "(cheer c1)"},
+              {"t": 5.0, "type": "observation", "fluent": "arousal", "child": "c1", "belief": -0.2},
+              {"t": 7.0, "type": "action_end", "action": "(cheer c1)", "changed": {"arousal c1": 0.3}},
+              {"t": 9.0, "type": "dispatch", "action": "(work t1)"}]
+    assert series(events) == {"c1": {"arousal": [(0.0, 0.4), (5.0, -0.2), (7.0, 0.3), (9.0, 0.3)],
+                                     "pleasure": [(0.0, 0.5), (9.0, 0.5)]}}
+    assert actions(events) == [("(cheer c1)", 2.0, 7.0, "done"), ("(work t1)", 9.0, 9.0, "running")]
+
+
+def test_observations_are_counted_per_child_and_logged_to_the_microsecond():
+    sensor = ScriptedSensor("c1", [obs(1.0, "c1", 0.4 + 1e-7), obs(2.0, "c1", 0.4),
+                                   obs(3.0, "c1", 0.4)], end=4.0)
+    loop, log, summary = run(ToyModel(), [sensor])
+    assert summary["children"]["c1"]["observations"] == 3
+    assert types(log, "observation")[0]["value"] == 0.4  # rounded to 6 decimals
+
+
+def test_a_plan_step_before_now_is_moved_to_now():
+    from planner.loop.replan import Replanner
+
+    model = ToyModel()
+    model.plan = lambda state, running, goal, now: [Step(now - 3.0, "work", ("t1",), 10.0),
+                                                    Step(now + 2.0, "work", ("t2",), 10.0)]
+    result = Replanner(model).replan(model.initial_state(), [], model.goal(), 20.0)
+    assert [(s.start, s.end) for s in result.steps] == [(20.0, 30.0), (22.0, 32.0)]
+
+
+def test_an_observation_file_keeps_its_child(tmp_path):
+    from planner.loop import ObservationFile
+
+    path = tmp_path / "c2.jsonl"
+    path.write_text('{"t": 1.0, "fluent": "arousal", "value": 0.2}\n')
+    sensor = ObservationFile("c2", str(path))
+    assert sensor.child == "c2" and [o.child for o in sensor.items] == ["c2"]
+
+
+def test_safe_steps_judge_conditions_on_the_duration_and_the_over_all_after_the_start(
+        paper_model, tmp_path):
+    from planner.loop.pddl_model import PddlModel
+
+    # a distressed c1: improve-distress's over-all (> (arousal c1) 0) holds after its start
+    state = paper_model.initial_state()
+    state.fluents.update({("pleasure", "c1"): 0.3, ("arousal", "c1"): 0.8, ("dominance", "c1"): 0.6})
+    labels = [s.label for s in paper_model.safe_steps(state, 0.0)]
+    assert "(improve-distress c1)" in labels and "(accommodate-distress c1)" in labels
+    # a safe action whose start condition reads ?duration: judged at the duration it would take
+    (tmp_path / "d.pddl").write_text("""(define (domain drive)
+     (:requirements :fluents :durative-actions :duration-inequalities)
+     (:predicates (there)) (:functions (battery))
+     (:durative-action drive :parameters () :duration (<= ?duration 10)
+      :condition (at start (>= (battery) (* 2 ?duration)))
+      :effect (and (at end (there)) (at end (decrease (battery) (* 2 ?duration))))))""")
+    for battery, offered in ((6.0, [("(drive)", 2.0)]), (3.0, [])):
+        (tmp_path / "p.pddl").write_text("(define (problem p) (:domain drive)"
+                                         f" (:init (= (battery) {battery})) (:goal (there)))")
+        model = PddlModel.from_files(tmp_path / "d.pddl", tmp_path / "p.pddl",
+                                     safe_actions=("drive",), safe_duration=2.0)
+        got = model.safe_steps(model.initial_state(), 1.0)
+        assert [(s.label, s.duration) for s in got] == offered
