@@ -278,4 +278,4 @@ def test_a_forall_over_timed_conditions_and_a_negated_equality_ground_and_valida
     no_bump = validate(domain, problem, steps.replace("0.002: (bump)\n", ""))
     assert no_bump.kind == "condition" and "(not (= (level) 1))" in no_bump.failure
     undusted = validate(domain, problem, steps.replace("0.001: (dust b2)\n", ""))
-    assert undusted.kind == "condition" and "(dusted b2)" in undusted.failure
+    assert undusted.kind == "condition" and "at-start condition (dusted b2) is false" in undusted.failure

@@ -477,3 +477,44 @@ def test_an_observation_within_tolerance_of_an_end_is_simultaneous_with_it(paper
         assert r.valid == valid, (o, r.failure)
         if not valid:
             _fails(r, "invariant", "improve-distress c1", "observation")
+
+
+TANK = """(define (domain tank) (:requirements :typing :durative-actions :numeric-fluents)
+ (:types tank)
+ (:predicates (done ?t - tank))
+ (:functions (level ?t - tank) (cap ?t - tank))
+ (:action drain :parameters (?t - tank) :precondition (>= (- (level ?t)) -5) :effect (done ?t))
+ (:action share :parameters (?t - tank) :precondition (>= (/ (level ?t) (cap ?t)) 0.5)
+  :effect (done ?t))
+ (:durative-action fill :parameters (?t - tank) :duration (<= ?duration 10)
+  :condition (at start (>= (level ?t) 0)) :effect (at end (increase (level ?t) ?duration))))"""
+
+
+@pytest.mark.parametrize("plan, kind, words", [
+    ("0.000: (drain t1)\n", "condition",
+     "0.000: (drain t1): precondition (>= (- (level t1)) -5) is false (-8 vs -5)"),
+    ("0.000: (share t1)\n", "condition",
+     "precondition (>= (/ (level t1) (cap t1)) 0.5) is undefined (division by zero)"),
+    ("0.000: (fill t1) [0.00001]\n0.010: (drain t1)\n", "duration",
+     "0.000: (fill t1) [end]: starts and ends in the same happening (duration 1e-05 is below"
+     " tolerance/10)"),
+])
+def test_failures_name_the_arguments_undefined_values_and_too_short_actions(plan, kind, words):
+    domain = parse_domain(TANK, "tank.pddl")
+    problem = parse_problem("(define (problem p) (:domain tank) (:objects t1 - tank)"
+                            " (:init (= (level t1) 8) (= (cap t1) 0)) (:goal (done t1)))",
+                            "p.pddl", domain)
+    _fails(validate(domain, problem, plan), kind, words)
+
+
+def test_a_read_inside_a_timed_conjunction_is_mutex_with_a_simultaneous_write():
+    domain = parse_domain("""(define (domain pump) (:requirements :durative-actions :numeric-fluents)
+     (:predicates (ready) (pumped)) (:functions (level))
+     (:durative-action pump :parameters () :duration (= ?duration 2)
+      :condition (at start (and (ready) (>= (level) 1))) :effect (at end (pumped)))
+     (:action top-up :parameters () :precondition (ready) :effect (increase (level) 1)))""",
+                          "pump.pddl")
+    problem = parse_problem("(define (problem p) (:domain pump) (:init (ready) (= (level) 1))"
+                            " (:goal (pumped)))", "p.pddl", domain)
+    assert validate(domain, problem, "0.000: (pump) [2.000]\n0.001: (top-up)\n").valid
+    _fails(validate(domain, problem, "0.000: (pump) [2.000]\n0.000: (top-up)\n"), "mutex", "(level)")
