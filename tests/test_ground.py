@@ -193,3 +193,29 @@ def test_a_conditional_effect_before_its_condition_is_refused_by_name():
         ground(d, parse_problem(ADL_P, "p.pddl", d))
     assert str(e.value) == ("g4.pddl:8: action 'w': conditional effect with an 'over all' "
                             "condition, or whose condition comes after its effect, is not supported")
+
+
+def test_imply_grounds_to_a_disjunction_and_negated_constants_fold():
+    d = parse_domain("""(define (domain d) (:requirements :adl :fluents)
+     (:predicates (p) (q) (r)) (:functions (level))
+     (:action a :parameters () :precondition (and (imply (p) (q)) (>= (level) (- 3))) :effect (r))
+     (:action never :parameters () :precondition (> (- 3) 0) :effect (r))
+     (:action b :parameters () :precondition (r) :effect (and (not (p)) (q) (increase (level) 1))))""",
+                     "d.pddl")
+    task = ground(d, parse_problem("(define (problem x) (:domain d) (:init (p) (= (level) 0))"
+                                   " (:goal (r)))", "p.pddl", d))
+    assert sorted(a.name for a in task.actions) == ["a", "b"]  # (> (- 3) 0) is statically false
+    cond = task.action_index[("a", ())].start.condition
+    p, q = task.atom_index[("p",)], task.atom_index[("q",)]
+    assert cond.formula == ("or", ("na", p), ("a", q))
+    assert cond.num == ((">=", ("-", ("f", task.fluent_index[("level",)]), ("c", -3.0))),)
+    truth = {(x, y): cond.test(frozenset(a for a, on in ((p, x), (q, y)) if on), (0.0,))
+             for x in (False, True) for y in (False, True)}
+    assert truth == {(False, False): True, (False, True): True, (True, False): False, (True, True): True}
+
+
+def test_total_time_outside_the_metric_is_refused_by_name():
+    d = parse_domain("""(define (domain d) (:requirements :fluents) (:predicates (r))
+     (:action a :parameters () :precondition (< (total-time) 10) :effect (r)))""", "d.pddl")
+    with pytest.raises(GroundingError, match="unsupported expression"):
+        ground(d, parse_problem("(define (problem x) (:domain d) (:init) (:goal (r)))", "p.pddl", d))
