@@ -263,3 +263,18 @@ def test_a_microphone_file_is_read_one_loop_tick_at_a_time(tmp_path):
     # sees audio in chunks of one tick, so with 0.3 s chunks a burst ends at a chunk edge
     assert seen[0] == pytest.approx([2.5, 2.0, 5.5, 5.0])  # (t, end) of each observation
     assert seen[1] == pytest.approx([2.7, 2.1, 5.7, 5.1])
+
+
+def test_active_frames_include_the_frame_exactly_at_the_range_below_the_95th_percentile():
+    x = np.zeros((100, len(F.FEATURE_NAMES)), np.float32)
+    x[:, N._ENERGY] = N.ACTIVE_RANGE_DB
+    x[0, N._ENERGY], x[1, N._ENERGY] = 0.0, -1.0  # p95 is the range: the threshold is 0 dB
+    mask = N.active_mask(x)
+    assert mask[0] and not mask[1] and mask[2:].all()
+
+
+def test_failure_specs_for_a_model_without_a_ground_task_are_not_checked():
+    from planner.loop import FailureSpec
+    from ser.hookup import _check_failures
+
+    assert _check_failures(object(), [FailureSpec.parse("cheer@3")]) is None
