@@ -116,6 +116,10 @@ def test_filter_gain_is_modest_shrinks_with_evidence_and_grows_with_silence():
     late = ArousalFilter()
     late.gain(1.0, 2.0)
     assert late.gain(600.0, 2.0) > first
+    # the Kalman gain by hand: P / (P + R / w), P = 0.25 + 0.005 * 1, w = min(1, duration / 2)
+    assert first == pytest.approx(0.255 / (0.255 + 0.8))
+    assert short == pytest.approx(0.255 / (0.255 + 0.8 / 0.25))
+    assert ArousalFilter().gain(1.0, 6.0) == pytest.approx(first)  # longer weighs no more
 
 
 def test_one_low_utterance_does_not_replan_but_several_do():
