@@ -171,3 +171,23 @@ def test_compress_moves_a_lone_step_to_now():
     light = task.action_index[("light", ())].index
     assert compress(task, [Happening("inst", light, 5.0, 0.0)]) == [Happening("inst", light, 0.0, 0.0)]
     assert compress(task, [Happening("inst", light, 5.0, 0.0)], now=1.5)[0].time == 1.5
+
+
+def test_compress_keeps_a_fluent_reader_after_its_writer_across_tasks():
+    """go reads battery + reserve, which charge's end writes: EPSILON after it. Compressing
+    the lock task first must leave nothing of its resources behind (they are cached per task)."""
+    from test_search import CHARGE
+
+    idle = _task("""(define (domain idle) (:predicates (p) (q))
+     (:action x :parameters () :precondition (p) :effect (q))
+     (:action y :parameters () :precondition (q) :effect (not (p))))""",
+                 "(define (problem i) (:domain idle) (:init (p)) (:goal (q)))")
+    # y is action 1 there, as go is here: its (cached) resources must not be go's
+    compress(idle, [Happening("inst", i, 0.0, 0.0) for i in (0, 1)])
+    task = _task(CHARGE, "(define (problem p) (:domain charge)"
+                         " (:init (= (battery) 0) (= (reserve) 10)) (:goal (gone)))")
+    charge, go = task.action_index[("charge", ())].index, task.action_index[("go", ())].index
+    seq = [Happening("start", charge, 0.0, 10.0), Happening("end", charge, 10.0, 10.0),
+           Happening("inst", go, 20.0, 0.0)]
+    out = compress(task, seq)
+    assert [h.time for h in out] == pytest.approx([0.0, 10.0, 10.001]) and check(task, out) is None
