@@ -454,3 +454,18 @@ def test_the_preferred_queue_holds_the_children_of_preferred_operators(monkeypat
         else:
             want.append(step[1] in set(h[2]))
     assert got == want and end_seen in kinds and sum(got) > 100
+
+
+def test_an_over_all_condition_on_the_duration_is_judged_at_the_chosen_duration():
+    from planner.validate import validate
+
+    domain = """(define (domain trip) (:requirements :durative-actions :duration-inequalities :numeric-fluents)
+     (:predicates (there)) (:functions (battery))
+     (:durative-action drive :parameters () :duration (and (>= ?duration 2) (<= ?duration 10))
+      :condition (over all (>= (battery) ?duration)) :effect (at end (there))))"""
+    problem = "(define (problem p) (:domain trip) (:init (= (battery) 6)) (:goal (there)))"
+    task = _task(domain, problem)
+    p = plan(task, time_limit=5)
+    assert [s.name for s in p.steps] == ["drive"] and 2.0 <= p.steps[0].duration <= 6.0
+    d = parse_domain(domain, "trip.pddl")
+    assert validate(d, parse_problem(problem, "p.pddl", d), p).valid
