@@ -160,3 +160,20 @@ def test_a_condition_on_the_duration_is_relaxed_over_every_duration_from_the_sho
     task = _ground(DRIVE, f"(define (problem p) (:domain drive) (:init (= (battery) {battery}))"
                           " (:goal (there)))")
     assert RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])[:2] == h
+
+
+HALVE = """(define (domain halve) (:requirements :fluents :durative-actions)
+ (:predicates (done)) (:functions (level))
+ (:durative-action halve :parameters () :duration (= ?duration 2)
+  :condition (at start (>= (level) 0)) :effect (at end (scale-down (level) 2)))
+ (:action finish :parameters () :precondition (<= (level) 3) :effect (done)))"""
+
+
+def test_a_running_scale_down_leaves_its_value_behind_for_the_relaxation():
+    # level 4: halve (2 s) then finish; with halve already running, 4 / 2 = 2 <= 3 at its end
+    task = _ground(HALVE, "(define (problem p) (:domain halve) (:init (= (level) 4)) (:goal (done)))")
+    h = RelaxedPlanHeuristic(task)
+    halve = task.action_index[("halve", ())].index
+    assert h(task.init_atoms, task.init_values, [])[:2] == (2.0, 2.0)
+    got = h(task.init_atoms, task.init_values, [(2.0, halve, 2.0)], 0.0)
+    assert got[:2] == (1.0, 2.0) and _names(task, got[4]) == ["finish "]

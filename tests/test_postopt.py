@@ -159,3 +159,20 @@ def test_mid_execution_anytime_plan_is_valid_with_the_running_action():
     assert all(s.time >= cut - 1e-9 for s in rest.steps)
     result = validate(domain, problem, Plan(started + list(rest.steps)).to_ipc())
     assert result.valid and result.makespan <= first.makespan + 1e-6
+
+
+def test_evaluate_polish_and_patience_agree_on_the_overlong_comfort():
+    from planner.search.postopt import polish
+
+    domain, problem, task = _setup()
+    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
+            "40.002: (store kenny t1 w1) [5.000]\n")
+    seq = sorted(happenings_of(task, parse_ipc(text)), key=lambda h: (h.time, h.kind != "end"))
+    polisher = Polisher(task, task.init_atoms, task.init_values)
+    makespan, _ = polisher.evaluate(polisher.draft(seq))
+    assert abs(makespan - 45.002) < 1e-6  # the store's end, not its start
+    got = polish(task, seq, time.monotonic() + 5.0)
+    assert abs(got[0] - 17.502) < 1e-6
+    patient = Polisher(task, task.init_atoms, task.init_values).improve(
+        seq, time.monotonic() + 5.0, patience=5.0)
+    assert abs(patient[0] - 17.502) < 1e-6

@@ -191,3 +191,21 @@ def test_compress_keeps_a_fluent_reader_after_its_writer_across_tasks():
            Happening("inst", go, 20.0, 0.0)]
     out = compress(task, seq)
     assert [h.time for h in out] == pytest.approx([0.0, 10.0, 10.001]) and check(task, out) is None
+
+
+def test_happenings_of_names_an_unknown_step_with_its_arguments(lock):
+    _, _, task = lock
+    with pytest.raises(ValueError, match=r"unknown ground action \(solo a b\)"):
+        happenings_of(task, Plan([Step(0.0, "solo", ("a", "b"), 3.0)]))
+
+
+def test_compress_keeps_epsilon_from_the_latest_recent_happening_it_interferes_with():
+    from test_search import BELL, BELL_PROBLEM
+
+    task = _task(BELL, BELL_PROBLEM)
+    ring, listen = task.action_index[("ring", ())].index, task.action_index[("listen", ())].index
+    # listen read (quiet) at 5.0 and at 4.998 (listed last): ring writes it, after both
+    recent = [(5.0, listen, "start"), (4.998, listen, "start")]
+    out = compress(task, [Happening("start", ring, 9.0, 3.0), Happening("end", ring, 12.0, 3.0)],
+                   5.0, recent)
+    assert [h.time for h in out] == pytest.approx([5.001, 8.001])

@@ -469,3 +469,23 @@ def test_an_over_all_condition_on_the_duration_is_judged_at_the_chosen_duration(
     assert [s.name for s in p.steps] == ["drive"] and 2.0 <= p.steps[0].duration <= 6.0
     d = parse_domain(domain, "trip.pddl")
     assert validate(d, parse_problem(problem, "p.pddl", d), p).valid
+
+
+def test_a_regrounded_task_keeps_a_numeric_goal_in_its_own_numbering():
+    from planner.search.search import regrounded
+
+    task = _task(problem=PROBLEM.replace("(:goal (stored t1))",
+                                         "(:goal (and (stored t1) (>= (pleasure c1) 0)))"))
+    state = State(5.0, frozenset({("robot_at", "kenny", "home"), ("free", "kenny"), ("box_at", "boxw"),
+                                  ("toy_at", "t1", "home"), ("not_busy",)}),
+                  {("pleasure", "c1"): 0.3, ("pleasure", "c2"): 0.3})
+    new = regrounded(task, state)  # the toy at home: pickup at home was pruned, so it regrounds
+    assert new is not task
+    c1 = new.fluent_index[("pleasure", "c1")]
+    assert new.goal.num == ((">=", ("f", c1)),)
+    stored = frozenset({new.atom_index[("stored", "t1")]})
+    values = list(new.init_values)
+    values[c1] = 0.1
+    assert new.goal.test(stored, tuple(values))
+    values[c1] = -0.1
+    assert not new.goal.test(stored, tuple(values))
