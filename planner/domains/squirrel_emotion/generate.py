@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import math
 import random
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -452,6 +453,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="every social action lasts exactly S seconds (e.g. 25-30; no witness then)")
     ap.add_argument("--witness", action="store_true",
                     help="also write witness.plan, the constructive plan (README)")
+    ap.add_argument("--handover", action="store_true",
+                    help="also write handover.plan, the shorter recipe in which children hand toys over")
     ap.add_argument("--continuous", action="store_true",
                     help="continuous PAD dynamics and a session end (README, 'Continuous PAD dynamics')")
     ap.add_argument("--session", type=float, help=f"with --continuous: seconds until the session ends "
@@ -460,10 +463,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if (args.session is not None or args.sort is not None) and not args.continuous:
         ap.error("--session and --sort need --continuous")
-    if args.witness and args.social_duration is not None:
-        ap.error("--witness repairs with free durations; it has no plan for --social-duration")
-    if args.continuous and (args.paper or args.witness):
-        ap.error("--continuous has no paper problem and no witness plan")
+    if (args.witness or args.handover) and args.social_duration is not None:
+        ap.error("--witness and --handover repair with free durations; no plan for --social-duration")
+    if args.continuous and (args.paper or args.witness or args.handover):
+        ap.error("--continuous has no paper problem and no witness or handover plan")
     if args.paper:
         domain, problem = domain_text(3), paper_problem_text()
         toys = ["toy1", "toy2", "toy3"]
@@ -478,6 +481,14 @@ def main(argv: list[str] | None = None) -> int:
     (args.out / "problem.pddl").write_text(problem, encoding="utf-8")
     if args.witness:
         (args.out / "witness.plan").write_text(witness_plan(inst), encoding="utf-8")
+    if args.handover:
+        from .handover import handover_plan  # it builds on this module's constants
+
+        text = handover_plan(inst)
+        if text is None:
+            print(f"{args.out}: the handover recipe finds no plan for this problem", file=sys.stderr)
+            return 1
+        (args.out / "handover.plan").write_text(text, encoding="utf-8")
     return 0
 
 
