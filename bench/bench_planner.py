@@ -7,8 +7,9 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
 - the paper's problem solved (first plan) and validated within 1 s; anytime (as
   ``pddl-plan`` runs by default) its makespan no worse than 536.016;
 - generated paper-style problems (default 3-12 toys x 3-5 children x 1-2 boxes,
-  seeds 1-7), 30 s each, anytime with the generator's constructive witness as the
-  first incumbent (``--from-scratch``: without it): the makespan <= the witness's
+  seeds 1-7), 30 s each, anytime with a constructive plan as the first incumbent
+  (the shorter of the generator's witness and ``handover_plan``, the recipe in which
+  children hand toys over; ``--from-scratch``: neither): the makespan <= the witness's
   on every one, on average <= 0.92 x; each row's note gives the witness, the ratio
   and a cheap lower bound (the task actions in sequence and the repairs the
   pleasure drift forces, ``pleasure_floor``); generated
@@ -53,6 +54,7 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from planner.domains.squirrel_emotion import generate as gen  # noqa: E402
+from planner.domains.squirrel_emotion.handover import handover_plan  # noqa: E402
 from planner.ground import ground  # noqa: E402
 from planner.pddl import parse_domain, parse_problem  # noqa: E402
 from planner.plan import Plan, Step, parse_ipc  # noqa: E402
@@ -257,7 +259,7 @@ def pleasure_floor(inst: gen.Instance) -> float:
 
 def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None,
                     seeded: bool = True) -> list[Row]:
-    """Each problem: the anytime planner (witness as incumbent when ``seeded``) against the
+    """Each problem: the anytime planner (a constructive incumbent when ``seeded``) against the
     generator's witness; the note holds witness, ratio and the task floor."""
     rows = []
     for toys, children, boxes, seed, unsolvable in sizes:
@@ -271,6 +273,12 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
         witness = validate(domain, problem, wtext)
         baseline = f"witness {witness.makespan:.3f}" if witness.valid else "no witness"
         incumbent = parse_ipc(wtext) if seeded and witness.valid else None
+        if seeded and not unsolvable:  # the handover recipe's plan, when valid and shorter
+            htext = handover_plan(gen.instance(toys, children, boxes, seed))
+            hand = validate(domain, problem, htext) if htext else None
+            if hand is not None and hand.valid and (incumbent is None or hand.makespan < witness.makespan):
+                incumbent = parse_ipc(htext)
+                baseline += f" handover {hand.makespan:.3f}"
         t0 = time.perf_counter()
         try:
             task = ground(domain, problem)  # grounding counts against the limit, as in pddl-plan
@@ -302,10 +310,21 @@ def bench_generated(checker: Checker, rng, sizes, limit: float, tmp: Path, patie
     return rows
 
 
+#: the fixed-duration problems' goal: the makespan within this factor of the best reference's
+FIXED_FACTOR = 1.02
+
+
 def bench_fixed(checker: Checker, rng, sizes, limit: float, tmp: Path, patience: float | None) -> list[Row]:
     """Generated problems with every social action at one fixed duration (25-30 s by seed):
-    the ground POPF and OPTIC handle. Anytime from scratch (no witness applies)."""
+    the ground POPF and OPTIC handle. Anytime from scratch (no witness applies). When
+    POPF or OPTIC is on PATH, each runs on the same problem and limit; its last plan counts
+    when VAL (else ours) accepts it, and the planner's makespan must be within 2 % of the
+    best one's."""
     rows = []
+    refs = reference_planners()
+    print("fixed-duration: reference planners " + (", ".join(f"{n} {p}" for n, p in refs.items()) if refs
+          else "none on PATH (popf / popf3-clp, optic / optic-clp): no side-by-side comparison"),
+          file=sys.stderr)
     for toys, children, boxes, seed, _ in sizes:
         social = 25 + seed % 6
         dt, pt = gen.generate(toys, children, boxes, seed, social_duration=social)
@@ -325,9 +344,24 @@ def bench_fixed(checker: Checker, rng, sizes, limit: float, tmp: Path, patience:
             continue
         s = time.perf_counter() - t0
         ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+        theirs = {}
+        for ref, binary in refs.items():
+            text, _ = run_reference(binary, dp, pp, limit)
+            if text is None:
+                theirs[ref] = "no plan"
+                continue
+            good = run_val(checker.val, dp, pp, text)[0] if checker.val else validate(domain, problem, text).valid
+            theirs[ref] = parse_ipc(text).makespan if good else "invalid"
+        made = [v for v in theirs.values() if not isinstance(v, str)]
+        best = min(made) if made else None
+        within = best is None or p.makespan <= best * FIXED_FACTOR + 1e-6
+        refs_note = " ".join(f"{n} {v if isinstance(v, str) else f'{v:.3f}'}" for n, v in theirs.items())
+        if best is not None:
+            refs_note += f" ratio to best {p.makespan / best:.3f}"
         _add(rows, Row("fixed-duration", name, "valid" if ok else "INVALID", s, p.makespan,
-                       f"<= {limit:g} s", ok and s <= limit + 1.0,
-                       note or f"first {p.stats.get('first_plan_s', '-')} s"))
+                       f"<= {limit:g} s" + (f", <= {FIXED_FACTOR:g} x ref" if best is not None else ""),
+                       ok and s <= limit + 1.0 and within,
+                       note or f"first {p.stats.get('first_plan_s', '-')} s {refs_note}".rstrip()))
     return rows
 
 
@@ -613,7 +647,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--fixed", help=f"fixed-duration problems TOYS:CHILDREN:BOXES:SEEDS (default {FIXED})")
     ap.add_argument("--no-fixed", action="store_true", help="skip the fixed-duration problems")
     ap.add_argument("--from-scratch", action="store_true",
-                    help="generated problems without the witness as the first incumbent")
+                    help="generated problems without a constructive plan as the first incumbent")
     args = ap.parse_args(argv)
     rng = random.Random(args.seed)
     val = val_binary()
