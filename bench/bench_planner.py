@@ -14,8 +14,11 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   and a cheap lower bound (the task actions in sequence and the repairs the
   pleasure drift forces, ``pleasure_floor``); generated
   unsolvable ones reported unsolvable;
+- paper-style 12 toys x 5 children, seeds 1-7, from scratch: the first plan (grounding
+  included, as ``pddl-plan --first``) within 5 s, valid;
 - the same with every social action at one fixed duration (25-30 s, by seed;
-  default 3-12 toys x 3 and 5 children): each solved within 30 s;
+  default 3-12 toys x 3 and 5 children): each solved within 30 s; with POPF or OPTIC
+  on PATH, the makespan within 2 % of the best valid plan either prints in 30 s;
 - IPC-2002 temporal domains, instances 1-20, 60 s each (``pddl-plan`` as users
   run it: anytime, default patience): every plan valid (coverage and makespans are
   reported); when POPF or OPTIC is on PATH (``popf``/``popf3-clp``,
@@ -365,6 +368,36 @@ def bench_fixed(checker: Checker, rng, sizes, limit: float, tmp: Path, patience:
     return rows
 
 
+FIRST = "12:5:1:1-7"  # paper-style problems whose first plan is timed
+FIRST_LIMIT = 5.0
+
+
+def bench_first(checker: Checker, rng, sizes, tmp: Path, limit: float = FIRST_LIMIT) -> list[Row]:
+    """Paper-style problems (free social durations) from scratch, as ``pddl-plan --first``
+    runs them: grounding plus the search's first plan within ``limit`` s, the plan valid."""
+    rows = []
+    for toys, children, boxes, seed, _ in sizes:
+        dt, pt = gen.generate(toys, children, boxes, seed)
+        name = f"t{toys} c{children} b{boxes} s{seed}"
+        dp, pp = tmp / f"first_{toys}_{children}_{seed}_d.pddl", tmp / f"first_{toys}_{children}_{seed}_p.pddl"
+        dp.write_text(dt)
+        pp.write_text(pt)
+        domain, problem = _load(dp, pp)
+        t0, c0 = time.perf_counter(), time.process_time()
+        try:  # the search goes on past the limit, so that a miss says by how much
+            p = plan(ground(domain, problem), time_limit=6 * limit)
+        except NoPlanError as exc:
+            _add(rows, Row("first plan", name, type(exc).__name__.lower(), time.perf_counter() - t0, None,
+                           f"<= {limit:g} s", False))
+            continue
+        s, cpu = time.perf_counter() - t0, time.process_time() - c0
+        ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
+        # the CPU seconds tell what a loaded machine's wall clock does not
+        _add(rows, Row("first plan", name, "valid" if ok else "INVALID", s, p.makespan, f"<= {limit:g} s",
+                       ok and s <= limit, note or f"cpu {cpu:.2f} s, expanded {p.stats.get('expanded')}"))
+    return rows
+
+
 def generated_sizes(spec: str) -> list[tuple]:
     """``TOYS:CHILDREN:BOXES:SEEDS`` with comma lists and a-b ranges, e.g. ``3,6,9,12:3-5:1-2:1-7``."""
     def nums(x):
@@ -646,6 +679,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="stop a generated problem after this long without improvement (default 10; 0: never)")
     ap.add_argument("--fixed", help=f"fixed-duration problems TOYS:CHILDREN:BOXES:SEEDS (default {FIXED})")
     ap.add_argument("--no-fixed", action="store_true", help="skip the fixed-duration problems")
+    ap.add_argument("--first", help=f"problems whose first plan is timed, TOYS:CHILDREN:BOXES:SEEDS "
+                    f"(default {FIRST}, goal <= {FIRST_LIMIT:g} s)")
+    ap.add_argument("--no-first", action="store_true", help="skip timing the first plans")
     ap.add_argument("--from-scratch", action="store_true",
                     help="generated problems without a constructive plan as the first incumbent")
     args = ap.parse_args(argv)
@@ -672,6 +708,9 @@ def main(argv: list[str] | None = None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             rows += bench_generated(checker, rng, sizes, args.gen_limit, Path(tmp),
                                     args.patience if args.patience > 0 else None, not args.from_scratch)
+            if not args.no_first:
+                rows += bench_first(checker, rng, generated_sizes(args.first or ("12:5:1:1-2" if args.quick
+                                                                                 else FIRST)), Path(tmp))
             if not args.no_fixed:
                 rows += bench_fixed(checker, rng, generated_sizes(args.fixed or ("3,12:3,5:1:1" if args.quick
                                                                                  else FIXED)),
