@@ -79,3 +79,22 @@ def test_generator_command_writes_the_handover_plan(tmp_path):
     domain = parse_domain((tmp_path / "domain.pddl").read_text(), "domain.pddl")
     problem = parse_problem((tmp_path / "problem.pddl").read_text(), "problem.pddl", domain)
     assert validate(domain, problem, (tmp_path / "handover.plan").read_text()).valid
+
+
+def test_the_tours_first_toy_is_handed_over_where_it_stands_and_carried():
+    inst = gen.instance(6, 5, 1, 1)
+    plain = min(handover._makespan(t) for t in (handover._variant(inst, k) for k in range(7)) if t)
+    carried = min((t for t in (handover._variant(inst, k, carry=True) for k in range(7)) if t),
+                  key=handover._makespan)
+    assert handover._makespan(carried) < plain - 20.0
+    assert handover._makespan(handover.handover_plan(inst)) <= handover._makespan(carried)
+    steps = sorted(parse_ipc(carried).steps, key=lambda s: s.time)
+
+    def carried_on(k):  # handed over at its own waypoint, then the robot goes on to another toy
+        if steps[k].name != "kid_give" or steps[k].args[3] != steps[k].args[4]:
+            return False
+        nxt = next(s for s in steps[k:] if s.name in ("move", "tidy"))
+        return nxt.name == "move" and nxt.args[2].startswith("toy")
+    assert any(carried_on(k) for k in range(len(steps)))
+    domain, problem = _problem(6, 5, 1, 1)
+    assert validate(domain, problem, carried).valid

@@ -8,7 +8,9 @@ robot need not stand at the toy. So here:
 
 - toys go box by box; the robot visits each toy once to classify it; a toy some
   child can still bring is left there ("pending"), the others are picked up and
-  carried to their box as in the witness;
+  carried to their box as in the witness; helps early in the plan save more
+  repairs than late ones, so variants hand some toys over where they stand
+  (``handover_plan`` says which) and the shortest is kept;
 - at its box the robot has each pending toy handed over by the eligible child
   that needs pleasure most (a child of low dominance first: the help lifts it out
   of boredom, whose repair is half as fast), then tidies it; a toy no child can
@@ -26,6 +28,7 @@ validate it anyway.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 from .generate import (
@@ -58,11 +61,13 @@ def handover_plan(inst: Instance) -> str | None:
     A help lifts its helper's pleasure by 0.3, which only saves repairs while pleasure is
     still to be lost: a help at the end of the plan saves the pickup's drift and a move,
     little else. So the first ``direct`` toys are handed over at their own waypoint as
-    soon as they are classified (a move more each, the help early); every split is tried.
+    soon as they are classified (a move more each, the help early), and with ``carry``
+    the first toy of each box's tour is handed over where it stands and carried along
+    the tour (the help early, no move more); every split, with and without, is tried.
     """
     best = None
-    for direct in range(len(inst.toys) + 1):
-        text = _variant(inst, direct)
+    for direct, carry in itertools.product(range(len(inst.toys) + 1), (False, True)):
+        text = _variant(inst, direct, carry)
         if text is not None:
             end = _makespan(text)
             if best is None or end < best[0] - 1e-9:
@@ -78,7 +83,7 @@ def _makespan(text: str) -> float:
     return end
 
 
-def _variant(inst: Instance, direct: int) -> str | None:
+def _variant(inst: Instance, direct: int, carry: bool = False) -> str | None:
     pad = {c: list(v) for c, v in inst.children.items()}
     lines: list[str] = []
     clock = [0.0]
@@ -164,6 +169,7 @@ def _variant(inst: Instance, direct: int) -> str | None:
     for toy in inst.toys:
         if inst.goal[toy] not in boxes:
             boxes.append(inst.goal[toy])
+
     def hand_over(pending: list[str], box: str) -> bool:
         """Each pending toy brought by a child and tidied into ``box`` (the robot is there)."""
         for toy in list(pending):
@@ -178,18 +184,36 @@ def _variant(inst: Instance, direct: int) -> str | None:
             pending.remove(toy)
         return True
 
-    for box in boxes:
+    def sort_box(box: str) -> bool:
+        """The toys of one box: classified, handed over or fetched, tidied."""
+        nonlocal here, visited
         bwp = f"{box}_wp"
         pending: list[str] = []
+        carried = None  # a toy handed over where it stood, carried along the tour
+
+        def unload() -> bool:
+            """To the box: the carried toy tidied, the pending ones handed over."""
+            nonlocal here, carried
+            if here != bwp:
+                if not task(f"(move kenny {here} {bwp})", "move"):
+                    return False
+                here = bwp
+            if carried is not None:
+                if not task(f"(tidy kenny {carried} {box} {bwp})", "tidy"):
+                    return False
+                carried = None
+            return hand_over(pending, box)
 
         for toy in [t for t in inst.toys if inst.goal[t] == box]:
+            if carried is not None and capacity() <= len(pending) and not unload():
+                return False  # this toy is for the robot to fetch: its gripper must be free
             if not task(f"(move kenny {here} {toy}_wp)", "move"):
-                return None
+                return False
             here = f"{toy}_wp"
             if not task(f"(classify kenny {toy} {here})", "classify"):
-                return None
+                return False
             visited += 1
-            if visited <= direct and not pending:  # handed over (or picked up) here and now
+            if visited <= direct and not pending and carried is None:  # handed over here and now
                 c = helper()
                 if c is None:
                     ok = task(f"(pickup kenny {toy} {here})", "pickup")
@@ -198,8 +222,15 @@ def _variant(inst: Instance, direct: int) -> str | None:
                     pad[c] = [v + HELP_GAIN for v in pad[c]]
                 if not (ok and task(f"(move kenny {here} {bwp})", "move")
                         and task(f"(tidy kenny {toy} {box} {bwp})", "tidy")):
-                    return None
+                    return False
                 here = bwp
+                continue
+            if carry and carried is None and not pending and capacity() > 0 and helper() is not None:
+                c = helper()  # the tour's first help now, not at the box: carried along
+                if not task(f"(kid_give {c} kenny {toy} {here} {here})", "kid_give"):
+                    return False
+                pad[c] = [v + HELP_GAIN for v in pad[c]]
+                carried = toy
                 continue
             if capacity() > len(pending):
                 pending.append(toy)
@@ -207,21 +238,22 @@ def _variant(inst: Instance, direct: int) -> str | None:
             if not (task(f"(pickup kenny {toy} {here})", "pickup")
                     and task(f"(move kenny {here} {bwp})", "move")
                     and task(f"(tidy kenny {toy} {box} {bwp})", "tidy")):
-                return None
+                return False
             here = bwp
             if not hand_over(pending, box):
-                return None
-        if pending and here != bwp:
-            if not task(f"(move kenny {here} {bwp})", "move"):
-                return None
-            here = bwp
-        if not hand_over(pending, box):
-            return None
+                return False
+        if (pending or carried is not None) and not unload():
+            return False
         for toy in list(pending):  # nobody could bring it after all: fetch it
             if not (task(f"(move kenny {here} {toy}_wp)", "move")
                     and task(f"(pickup kenny {toy} {toy}_wp)", "pickup")
                     and task(f"(move kenny {toy}_wp {bwp})", "move")
                     and task(f"(tidy kenny {toy} {box} {bwp})", "tidy")):
-                return None
+                return False
             here = bwp
+        return True
+
+    for box in boxes:
+        if not sort_box(box):
+            return None
     return "\n".join(lines) + "\n"
