@@ -47,7 +47,7 @@ def test_early_helps_are_tried_and_the_shortest_split_is_kept():
     tour = handover._makespan(handover._variant(inst, 0))
     best = handover._makespan(handover.handover_plan(inst))
     assert best < tour - 100.0
-    assert best == min(handover._makespan(t) for t in (handover._variant(inst, k) for k in range(10)) if t)
+    assert best <= min(handover._makespan(t) for t in (handover._variant(inst, k) for k in range(10)) if t)
 
 
 def test_a_bored_child_is_lifted_to_dominance_one_half_then_repaired_faster():
@@ -98,3 +98,14 @@ def test_the_tours_first_toy_is_handed_over_where_it_stands_and_carried():
     assert any(carried_on(k) for k in range(len(steps)))
     domain, problem = _problem(6, 5, 1, 1)
     assert validate(domain, problem, carried).valid
+
+
+def test_repairs_come_in_few_long_actions_not_many_short_ones():
+    inst = gen.instance(12, 5, 1, 1)
+    best = handover.handover_plan(inst)
+    lazy = min((t for t in (handover._variant(inst, k, c) for k in range(13) for c in (False, True)) if t),
+               key=handover._makespan)
+    assert handover._makespan(best) <= handover._makespan(lazy) + 1e-6
+    assert len(best.splitlines()) < 0.6 * len(lazy.splitlines())
+    result = validate(*_problem(12, 5, 1, 1), best)
+    assert result.valid, result.failure

@@ -68,11 +68,27 @@ def handover_plan(inst: Instance) -> str | None:
     best = None
     for direct, carry in itertools.product(range(len(inst.toys) + 1), (False, True)):
         text = _variant(inst, direct, carry)
-        if text is not None:
-            end = _makespan(text)
-            if best is None or end < best[0] - 1e-9:
-                best = (end, text)
+        if text is None:
+            continue
+        # the same recipe again with each child's repairs in fewer, longer actions: the
+        # first pass says how much pleasure each child gets in all
+        given = _repairs(text)
+        for candidate in (text, _variant(inst, direct, carry, lump=given)):
+            if candidate is not None:
+                key = (_makespan(candidate), len(candidate.splitlines()))
+                if best is None or key[0] < best[0][0] - 1e-9 or (key[0] < best[0][0] + 1e-6 and key[1] < best[0][1]):
+                    best = (key, candidate)
     return None if best is None else best[1]
+
+
+def _repairs(text: str) -> dict[str, float]:
+    """Pleasure each child gets from the 0.02-a-second repairs of a plan (sadness, distress)."""
+    out: dict[str, float] = {}
+    for line in text.splitlines():
+        if "(improve-sadness " in line or "(improve-distress " in line:
+            c = line.split("(", 1)[1].split(")", 1)[0].split()[1]
+            out[c] = out.get(c, 0.0) + RATE["++"] * float(line.rsplit("[", 1)[1].rstrip("]"))
+    return out
 
 
 def _makespan(text: str) -> float:
@@ -83,7 +99,12 @@ def _makespan(text: str) -> float:
     return end
 
 
-def _variant(inst: Instance, direct: int, carry: bool = False) -> str | None:
+def _variant(inst: Instance, direct: int, carry: bool = False, lump: dict | None = None) -> str | None:
+    """One plan of the recipe: the first ``direct`` toys handed over where they stand,
+    ``carry``: each box's first toy of the tour too, carried along (``handover_plan``).
+    ``lump``: pleasure per child to give by sadness and distress repairs in all; each such
+    repair then gives what is left of it (up to pleasure 0.4 and 30 s), not just enough."""
+    left = dict(lump or {})
     pad = {c: list(v) for c, v in inst.children.items()}
     lines: list[str] = []
     clock = [0.0]
@@ -110,10 +131,14 @@ def _variant(inst: Instance, direct: int, carry: bool = False) -> str | None:
             return False  # low dominance, high arousal, low pleasure: no strategy applies
         if p - 0.4 > TOL:
             return False  # the improve strategies need pleasure <= 0.4 (a lazy repair never sees this)
+        if name != "improve-boredom" and left.get(c, 0.0) > need:
+            need = min(left[c], 0.4 - p)  # the improve strategies need pleasure <= 0.4 next time
         dur = min(max(SOCIAL_MIN, _ceil_ms(need / rate)), cap, SOCIAL_MAX)
         if dur < SOCIAL_MIN:
             return False
         emit(f"({name} {c})", dur)
+        if name != "improve-boredom" and c in left:
+            left[c] -= rate * dur
         if name == "improve-distress":
             pad[c] = [p + rate * dur, a - RATE["--"] * dur, d]
         elif name == "improve-sadness":
