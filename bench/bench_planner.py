@@ -15,7 +15,7 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
   pleasure drift forces, ``pleasure_floor``); generated
   unsolvable ones reported unsolvable;
 - paper-style 12 toys x 5 children, seeds 1-7, from scratch: the first plan (grounding
-  included, as ``pddl-plan --first``) within 5 s, valid;
+  included, as ``pddl-plan --first``) within 5 s, valid (CPU seconds; ``--wall``: wall clock);
 - the same with every social action at one fixed duration (25-30 s, by seed;
   default 3-12 toys x 3 and 5 children): each solved within 30 s; with POPF or OPTIC
   on PATH, the makespan within 2 % of the best valid plan either prints in 30 s;
@@ -372,9 +372,13 @@ FIRST = "12:5:1:1-7"  # paper-style problems whose first plan is timed
 FIRST_LIMIT = 5.0
 
 
-def bench_first(checker: Checker, rng, sizes, tmp: Path, limit: float = FIRST_LIMIT) -> list[Row]:
+def bench_first(checker: Checker, rng, sizes, tmp: Path, limit: float = FIRST_LIMIT, wall: bool = False) -> list[Row]:
     """Paper-style problems (free social durations) from scratch, as ``pddl-plan --first``
-    runs them: grounding plus the search's first plan within ``limit`` s, the plan valid."""
+    runs them: grounding plus the search's first plan within ``limit`` s, the plan valid.
+
+    Judged on the CPU seconds (what it takes on a core of its own: on a shared machine the
+    wall clock mostly measures waiting, as in bench_loop), ``wall``: on the wall clock.
+    """
     rows = []
     for toys, children, boxes, seed, _ in sizes:
         dt, pt = gen.generate(toys, children, boxes, seed)
@@ -384,17 +388,18 @@ def bench_first(checker: Checker, rng, sizes, tmp: Path, limit: float = FIRST_LI
         pp.write_text(pt)
         domain, problem = _load(dp, pp)
         t0, c0 = time.perf_counter(), time.process_time()
-        try:  # the search goes on past the limit, so that a miss says by how much
-            p = plan(ground(domain, problem), time_limit=6 * limit)
+        goal = f"<= {limit:g} s" + ("" if wall else " cpu")
+        try:  # the search goes on past the limit (wall clock), so that a miss says by how much
+            p = plan(ground(domain, problem), time_limit=12 * limit)
         except NoPlanError as exc:
             _add(rows, Row("first plan", name, type(exc).__name__.lower(), time.perf_counter() - t0, None,
-                           f"<= {limit:g} s", False))
+                           goal, False, f"cpu {time.process_time() - c0:.2f} s"))
             continue
         s, cpu = time.perf_counter() - t0, time.process_time() - c0
         ok, note = checker.check(dp, pp, domain, problem, p.to_ipc(), rng)
-        # the CPU seconds tell what a loaded machine's wall clock does not
-        _add(rows, Row("first plan", name, "valid" if ok else "INVALID", s, p.makespan, f"<= {limit:g} s",
-                       ok and s <= limit, note or f"cpu {cpu:.2f} s, expanded {p.stats.get('expanded')}"))
+        _add(rows, Row("first plan", name, "valid" if ok else "INVALID", s, p.makespan, goal,
+                       ok and (s if wall else cpu) <= limit,
+                       note or f"cpu {cpu:.2f} s, expanded {p.stats.get('expanded')}"))
     return rows
 
 
@@ -682,6 +687,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first", help=f"problems whose first plan is timed, TOYS:CHILDREN:BOXES:SEEDS "
                     f"(default {FIRST}, goal <= {FIRST_LIMIT:g} s)")
     ap.add_argument("--no-first", action="store_true", help="skip timing the first plans")
+    ap.add_argument("--wall", action="store_true",
+                    help="judge the first plans on the wall clock, not on CPU seconds (an unshared machine)")
     ap.add_argument("--from-scratch", action="store_true",
                     help="generated problems without a constructive plan as the first incumbent")
     args = ap.parse_args(argv)
@@ -710,7 +717,8 @@ def main(argv: list[str] | None = None) -> int:
                                     args.patience if args.patience > 0 else None, not args.from_scratch)
             if not args.no_first:
                 rows += bench_first(checker, rng, generated_sizes(args.first or ("12:5:1:1-2" if args.quick
-                                                                                 else FIRST)), Path(tmp))
+                                                                                 else FIRST)), Path(tmp),
+                                    wall=args.wall)
             if not args.no_fixed:
                 rows += bench_fixed(checker, rng, generated_sizes(args.fixed or ("3,12:3,5:1:1" if args.quick
                                                                                  else FIXED)),
