@@ -248,6 +248,52 @@ def test_a_leaked_utterance_goes_to_the_microphone_it_leaked_from():
     assert ct.attribute("a", *s2).owner == "b"
 
 
+def _delayed(y: np.ndarray, gain_db: float, d: int = 48) -> np.ndarray:
+    return np.concatenate([np.zeros(d, np.float32), y[:-d]]) * np.float32(10 ** (gain_db / 20))
+
+
+def _scaled(y: np.ndarray, db: float) -> np.ndarray:
+    return (y * np.float32(10 ** (db / 20))).astype(np.float32)
+
+
+def test_a_wearer_talked_over_keeps_their_utterances():
+    # c2 talks without pause, 8 dB louder than c1, and leaks 12 dB down into c1's
+    # microphone: few of c1's frames rise 6 dB above that leak, but those few are c1's
+    y1 = _clip("c1")
+    y2 = _talk_without_pause("c2", len(y1), 0.0)
+    y2 = _scaled(y2, 10 * np.log10(_level(y1, _spans("c1")) / np.mean(y2.astype(np.float64) ** 2))
+                 + 8.0)
+    ct = CrossTalk()
+    for name, y in (("a", y1 + _delayed(y2, -12)), ("b", y2 + _delayed(y1, -12))):
+        ct.add(name)
+        ct.push(name, y)
+    heard = [ct.attribute("a", *span) for span in _spans("c1")[2:]]  # leaks known by then
+    assert all(a.owner == "a" for a in heard)
+    assert min(a.share for a in heard) < 0.3  # a minority of own frames is enough
+
+
+def test_of_two_others_talking_at_once_the_longer_talker_owns_it():
+    # c's wearer is silent; on c, c1 talks through 13.4-17.3 s while c2 breaks in for
+    # one second, 8 dB louder: more of the leaked energy is c2's, more of the time c1's
+    y1, y2 = _clip("c1"), _clip("c2")
+    n = min(len(y1), len(y2))
+    y1, y2 = y1[:n], _scaled(y2[:n], 8.0)
+    cut = np.zeros(n, bool)
+    cut[int(13.0 * audio.SR):int(17.6 * audio.SR)] = True
+    cut[int(15.0 * audio.SR):int(16.0 * audio.SR)] = False
+    y2[cut] = 0.0
+    quiet = np.random.default_rng(3).standard_normal(n).astype(np.float32) * np.float32(1e-4)
+    ct = CrossTalk()
+    mics = {"a": y1 + _delayed(y2, -12), "b": y2 + _delayed(y1, -12),
+            "c": quiet + _delayed(y1, -12) + _delayed(y2, -12, 64)}
+    for name, y in mics.items():
+        ct.add(name)
+        ct.push(name, y)
+    a = ct.attribute("c", 13.4, 17.3)
+    assert a.crosstalk and a.owner == "a"
+    assert a.level_db["b"] > a.level_db["a"]  # not the louder one over the utterance
+
+
 def test_the_only_talker_keeps_their_first_utterance():
     # c2 says nothing; their microphone hears c1 10 dB down. Before any of c2's own voice
     # was heard, c1's leak into c2 once looked like c2's voice reaching c1 at +10 dB

@@ -7,12 +7,15 @@ silent, can pass it.  When several microphones stream together, each pair's
 leak is learnt from the recording itself: the level of microphone A under
 microphone B while B's wearer speaks (B active and louder than A), at its low
 end (5th percentile over the last ``keep_seconds``), is how much of B's voice
-reaches A.  A frame of an
-utterance on A (one louder than A's median: its sound, not the room tone) is
-A's own when A's level is ``OWN_MARGIN_DB`` above what the other
-microphones' leaks explain; an utterance with too few own frames
-(``OWN_SHARE``) is attributed to the microphone whose leak explains most of
-it, and A's stream drops it before it is classified.
+reaches A.  A frame is a microphone's own voice when its level is
+``OWN_MARGIN_DB`` above what the other microphones' leaks explain.  An
+utterance on A whose sound (the frames louder than A's median, not its room
+tone) has too few of A's own frames (``OWN_SHARE``) is another child's: the
+one whose own voice, tested the same way on their own microphone, fills most
+of its frames (two others talking at once: the one who talks longest), and A's
+stream drops it before it is classified.  ``OWN_SHARE`` is low on purpose:
+when two children talk at once, the wearer's frames above the other's leak
+are few but real (tuned on the TUNE speakers' scenes).
 
 Compared as recorded: microphones of one kind (the leak estimate absorbs
 fixed gain differences); a delay of a few ms is far inside a 20 ms frame.
@@ -30,7 +33,7 @@ from ser.vad import FRAME_SECONDS
 
 KEEP_SECONDS = 120.0
 OWN_MARGIN_DB = 6.0  # own voice: this far above the leaks' sum
-OWN_SHARE = 0.3  # an utterance with fewer own frames is another child's
+OWN_SHARE = 0.15  # an utterance with fewer own frames is another child's
 LEAK_PERCENTILE = 5.0
 DEFAULT_LEAK_DB = -10.0  # until a pair has 1 s of the other microphone active
 
@@ -120,23 +123,33 @@ class CrossTalk:
         lo = max(own.first, *(self.mics[n].first for n in others))
         hist = {n: _db(self.mics[n].window(lo, b)) for n in [mic, *others]}
         u = slice(a - lo, b - lo)
-        leaked = {}  # what each other microphone's leak puts on ``mic`` in the utterance
-        for n in others:
-            # n's own voice: n active and louder than ``mic`` (n merely hearing ``mic``'s
-            # wearer is quieter than ``mic``, and would make the leak look like a gain)
-            active = (hist[n] > np.median(hist[n])) & (hist[n] > hist[mic])
-            ratio = hist[mic][active] - hist[n][active]
-            leak_db = (np.percentile(ratio, LEAK_PERCENTILE) if active.sum() >= 50
-                       else DEFAULT_LEAK_DB)
-            leaked[n] = 10.0 ** ((hist[n][u] + leak_db) / 10.0)
-        explained = sum(leaked.values())
-        own_frames = 10.0 ** (hist[mic][u] / 10.0) > 10.0 ** (OWN_MARGIN_DB / 10.0) * explained
         heard = hist[mic][u] > np.median(hist[mic])  # the utterance's sound, not its room tone
+        own_frames = _own_voice(hist, mic, u)
         share = float(own_frames[heard].mean() if heard.any() else own_frames.mean())
-        owner = mic if share >= OWN_SHARE else max(leaked, key=lambda n: leaked[n].sum())
+        owner = mic
+        if share < OWN_SHARE:  # the other child whose own voice fills most of it
+            owner = max(others, key=lambda n: (int(_own_voice(hist, n, u).sum()),
+                                               float(np.sum(10.0 ** (hist[n][u] / 10.0)))))
         level = {n: float(10.0 * np.log10(np.mean(10.0 ** (hist[n][u] / 10.0))))
                  for n in hist}
         return Attribution(mic, owner, start, end, share, level)
+
+
+def _leak_db(hist: dict, src: str, dst: str) -> float:
+    """How far ``src``'s wearer is down on ``dst``: the low end of the level ratio
+    while ``src`` is active and louder than ``dst`` (``src`` merely hearing
+    ``dst``'s wearer is quieter than ``dst``, and would make the leak look like a gain)."""
+    active = (hist[src] > np.median(hist[src])) & (hist[src] > hist[dst])
+    if active.sum() < 50:
+        return DEFAULT_LEAK_DB
+    return float(np.percentile(hist[dst][active] - hist[src][active], LEAK_PERCENTILE))
+
+
+def _own_voice(hist: dict, mic: str, u: slice) -> np.ndarray:
+    """Frames of ``u`` where ``mic`` is ``OWN_MARGIN_DB`` above the others' leaks onto it."""
+    explained = sum(10.0 ** ((hist[n][u] + _leak_db(hist, n, mic)) / 10.0)
+                    for n in hist if n != mic)
+    return 10.0 ** (hist[mic][u] / 10.0) > 10.0 ** (OWN_MARGIN_DB / 10.0) * explained
 
 
 def _db(e: np.ndarray) -> np.ndarray:
