@@ -68,18 +68,35 @@ def trained_on(model) -> tuple[set[str], set[str]]:
     return corpora, set(data.get("exclude_speakers") or [])
 
 
-def held_out_speakers(model, root: Path | None) -> dict[str, list[tuple[dict, Path]]]:
-    """speaker -> labelled (row, audio path) of every bench-corpus speaker the model never heard."""
-    corpora, excluded = trained_on(model)
+def bench_speakers(root: Path | None) -> dict[str, list[tuple[dict, Path]]]:
+    """speaker -> labelled (row, audio path) of every bench-corpus speaker."""
     out: dict[str, list] = {}
     for corpus in BENCH_CORPORA:
         path = REPO / "data_manifests" / f"{corpus}.jsonl"
-        rows = manifest.read(path)
-        if corpus in corpora:
-            rows = [r for r in rows if r["speaker"] in excluded]
-        rows = [r for r in rows if r["arousal"] in ("high", "low")]
+        rows = [r for r in manifest.read(path) if r["arousal"] in ("high", "low")]
         for row, p in zip(rows, manifest.resolve_all(rows, path, root), strict=True):
             out.setdefault(row["speaker"], []).append((row, p))
+    return out
+
+
+def heard(model, speaker: str) -> bool:
+    """Whether the model's training heard this bench speaker (its corpus, not excluded)."""
+    corpora, excluded = trained_on(model)
+    return speaker.split("_")[0] in corpora and speaker not in excluded
+
+
+def halves(speakers: dict[str, list]) -> dict[str, list[str]]:
+    """Every bench speaker with a usable recording, alternately per corpus into the
+    ``tune`` and ``report`` halves. The halves do not depend on the model, so a model
+    trained on these corpora holds out the report half (``data.exclude_speakers``)
+    and is scored on the very speakers the three-corpus model was."""
+    out: dict[str, list[str]] = {"tune": [], "report": [], "all": []}
+    for corpus in BENCH_CORPORA:
+        eligible = [s for s in sorted(speakers) if s.startswith(corpus + "_")
+                    and plan(speakers[s], s) is not None]
+        out["tune"] += eligible[0::2]
+        out["report"] += eligible[1::2]
+        out["all"] += eligible
     return out
 
 
@@ -210,16 +227,16 @@ def main(argv=None) -> int:
     model = load_model(args.model, args.set)
     recognizer = Recognizer(args.model)
     recognizer.model = model
-    speakers = held_out_speakers(model, args.data_root)
+    speakers = bench_speakers(args.data_root)
     chosen = []
     for corpus in BENCH_CORPORA:
-        eligible = [s for s in sorted(speakers) if s.startswith(corpus + "_")
-                    and plan(speakers[s], s) is not None]
-        halves = {"tune": eligible[0::2], "report": eligible[1::2], "all": eligible}
-        chosen += halves[args.speakers][: args.max_per_corpus]
+        unheard = [s for s in halves(speakers)[args.speakers]
+                   if s.startswith(corpus + "_") and not heard(model, s)]
+        chosen += unheard[: args.max_per_corpus]
     if not chosen:
-        print("bench_sessions: no held-out speaker with 150 s of both classes "
-              "(are the ased/emotiontts corpora under the data root?)", file=sys.stderr)
+        print("bench_sessions: no held-out speaker with 150 s of both classes in the "
+              f"{args.speakers} half (are the ased/emotiontts corpora under the data root, "
+              "and did the model's training leave them out?)", file=sys.stderr)
         return 2
     conditions = [c for c in args.conditions.split(",") if c]
     rows = []

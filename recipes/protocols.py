@@ -26,7 +26,8 @@ Protocols:
   speaker, utterances in a fixed shuffled order, normalised with running
   statistics primed by the global ones and updated utterance by utterance
   (``StreamRecognizer.classify``), for each ``--stream-priors`` value of
-  ``prior_frames``; the batch (whole-speaker) LOCO score comes with it.
+  ``prior_frames``; the batch (whole-speaker) LOCO score comes with it, and
+  ``file``: every test file alone, a fresh stream each (lone files).
 - ``ensemble``: no training; averages the per-item P(high) that every result
   file keeps (``predictions``) over several runs of one protocol (seeds,
   variants) and reports the ensemble beside its members, with a 95 % interval
@@ -152,6 +153,7 @@ def lstm_fold(items, train_idx, test_idx, cfg, stream_priors=(), answer="speaker
             [m.context for m in members])
     runtime = train.runtime_of(*args, fitted)
     out = {f"{pf:g}": stream_p_high(runtime, test, pf) for pf in stream_priors}
+    out["file"] = lone_p_high(runtime, test)
     if fitted is not None:
         out["batch-networks"] = alone
         networks = train.runtime_of(*args)
@@ -200,6 +202,17 @@ def stream_p_high(runtime, test_items, prior_frames: float, seed: int = 0) -> np
         s = streams.setdefault(it.speaker, runtime.stream_normalizer(prior_frames))
         s.update(it.x)
         stats[n] = s.stats()
+    return runtime.p_high([it.x for it in test_items], stats)
+
+
+def lone_p_high(runtime, test_items) -> np.ndarray:
+    """P(high) per test item as ``ser-infer`` gives a lone file: every file a fresh
+    stream with the model's deployed prior (the file members answer it)."""
+    stats = []
+    for it in test_items:
+        s = runtime.normalizer()
+        s.update(it.x)
+        stats.append(s.stats())
     return runtime.p_high([it.x for it in test_items], stats)
 
 
@@ -407,7 +420,8 @@ def table(out_dir: Path) -> str:
                          f"{100 * f1:.1f} | {per} | {len(corpora)} | {r['epochs']} | {r['copies']} |")
             for pf, ua in res.get("stream_mean_ua", {}).items():
                 per = ", ".join(f"{c} {100 * res[c]['stream'][pf]['ua']:.1f}" for c in corpora)
-                lines.append(f"| stream prior {pf} | {model} | {100 * ua:.1f} | | | {per} "
+                name = "lone files" if pf == "file" else f"stream prior {pf}"
+                lines.append(f"| {name} | {model} | {100 * ua:.1f} | | | {per} "
                              f"| {len(corpora)} | {r['epochs']} | {r['copies']} |")
         else:
             per = ", ".join(f"{c} {100 * v['ua']:.1f}" for c, v in res.get("per_corpus", {}).items())
@@ -683,7 +697,8 @@ def main(argv=None) -> int:
             for pf, ua in rep.get("stream_mean_ua", {}).items():
                 per = " ".join(f"{c}={100 * rep[c]['stream'][pf]['ua']:.1f}"
                                for c in sorted(rep) if c in CORPORA)
-                print(f"{'  stream prior ' + pf:<40} mean UA {100 * ua:5.1f}  {per}", flush=True)
+                name = "  lone files" if pf == "file" else "  stream prior " + pf
+                print(f"{name:<40} mean UA {100 * ua:5.1f}  {per}", flush=True)
         else:
             print(_summary_line(name, rep), flush=True)
     return 0

@@ -232,12 +232,41 @@ def test_stream_folds_with_an_anchor_keep_the_networks_alone_beside(tmp_path, mo
     test = [i for i, it in enumerate(items) if it.speaker == "toy_0"]
     rest = [i for i in range(len(items)) if i not in test]
     fused, streams = protocols.lstm_fold(items, rest, test, cfg, stream_priors=(300.0,))
-    assert sorted(streams) == ["300", "300-networks", "batch-networks"]
+    assert sorted(streams) == ["300", "300-networks", "batch-networks", "file"]
     alone = protocols.lstm_fold(items, rest, test, train.load_config(None, over))
     assert np.allclose(streams["batch-networks"], alone, atol=1e-6)
     assert not np.allclose(streams["300"], streams["300-networks"])
     rep = protocols._run_folds(items, [(rest, test)], "lstm", cfg, "t", (300.0,))
-    assert sorted(rep["stream"]) == ["300", "300-networks", "batch-networks"]
+    assert sorted(rep["stream"]) == ["300", "300-networks", "batch-networks", "file"]
+
+
+def test_lone_files_are_each_a_fresh_stream():
+    """The lone-file score gives every test file its own new stream, never a neighbour's."""
+    import numpy as np
+
+    class Stream:
+        def __init__(self):
+            self.seen = []
+
+        def update(self, x):
+            self.seen.append(float(x[0, 0]))
+
+        def stats(self):
+            return tuple(self.seen)
+
+    class Runtime:
+        def normalizer(self):
+            return Stream()
+
+        def p_high(self, xs, stats):
+            return np.array([len(s) + s[0] for s in stats])
+
+    class It:
+        def __init__(self, v):
+            self.x = np.full((2, 1), v)
+
+    p = protocols.lone_p_high(Runtime(), [It(0.25), It(0.5), It(0.75)])
+    assert p.tolist() == [1.25, 1.5, 1.75]
 
 
 def test_folds_side_by_side_equal_folds_in_turn(tmp_path, monkeypatch, capsys):
