@@ -76,7 +76,8 @@ DEFAULTS: dict = {
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
-              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0, "workers": "auto"},
+              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0, "workers": "auto",
+              "epoch_items": None},
     "anchor": {"weight": 0.0, "c": 0.01, "prior_utterances": 1.0},
     "output": "runs/model",
 }
@@ -328,6 +329,16 @@ def _batches(lengths: list[int], idx: list[int], batch_size: int, rng: random.Ra
     return batches
 
 
+def _epoch_draw(train_idx: list[int], cap, rng: random.Random) -> list[int]:
+    """The items of one epoch: all of them, or a fresh draw of ``cap`` where there are
+    more (``train.epoch_items``). Why: an aggregate of five corpora is 2.5 times the
+    three, and early stopping wants to look more often than once per pass; a training
+    set under the cap (one corpus's LOSO, the three corpora) trains exactly as before."""
+    if not cap or len(train_idx) <= int(cap):
+        return train_idx
+    return rng.sample(list(train_idx), int(cap))
+
+
 def _logits(model, inputs, idx, batch_size=128) -> dict[str, torch.Tensor]:
     model.eval()
     outs: dict[str, list] = {}
@@ -416,7 +427,8 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
     for epoch in range(1, int(t["epochs"]) + 1):
         start = time.perf_counter()
         train_model.train()
-        batches = _batches(lengths, train_idx, int(t["batch_size"]), rng)
+        batches = _batches(lengths, _epoch_draw(train_idx, t.get("epoch_items"), rng),
+                           int(t["batch_size"]), rng)
         if world > 1:
             per = len(batches) // world
             batches = batches[rank * per : (rank + 1) * per]

@@ -315,3 +315,27 @@ def test_workers_are_checked(tmp_path):
         bad.write_text(text)
         with pytest.raises(InputError, match="train.workers"):
             train.load_config(bad)
+
+
+def test_epoch_items_draws_a_fresh_subset_only_above_the_cap(tmp_path, corpus, monkeypatch):
+    """A cap at or above the training set trains exactly as none; under it, each epoch
+    sees that many distinct items, a different draw each epoch."""
+    seen = []
+    batches = train._batches
+
+    def spy(lengths, idx, batch_size, rng):
+        seen.append(sorted(idx))
+        return batches(lengths, idx, batch_size, rng)
+
+    monkeypatch.setattr(train, "_batches", spy)
+    base = train.run(write_config(tmp_path, corpus, tmp_path / "a"), progress=False)
+    over = train.run(write_config(tmp_path, corpus, tmp_path / "b"),
+                     {"train": {"epoch_items": base["train_utterances"]}}, progress=False)
+    assert _records(tmp_path / "a/metrics.jsonl") == _records(tmp_path / "b/metrics.jsonl")
+    assert over["epochs"] == base["epochs"]
+    seen.clear()
+    train.run(write_config(tmp_path, corpus, tmp_path / "c"), {"train": {"epoch_items": 20}},
+              progress=False)
+    assert [len(set(s)) for s in seen] == [20] * len(seen) and len(seen) == 3
+    assert seen[0] != seen[1]
+    assert _records(tmp_path / "a/metrics.jsonl") != _records(tmp_path / "c/metrics.jsonl")
