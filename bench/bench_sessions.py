@@ -43,7 +43,7 @@ sys.path.insert(0, str(REPO))
 
 from ser import audio, features, manifest  # noqa: E402
 from ser.errors import cli_guard  # noqa: E402
-from ser.normalize import active_mask  # noqa: E402
+from ser.pitch_rank import mean_f0  # noqa: E402
 
 SR = audio.SR
 BENCH_CORPORA = ("ased", "emotiontts")
@@ -147,14 +147,6 @@ def build(speaker: str, clips, condition: str, out: Path) -> list[tuple[float, f
     return truth
 
 
-def mean_f0(x: np.ndarray) -> float:
-    """Mean F0 (semitones) over an utterance's voiced active frames (nan if none)."""
-    voiced = active_mask(x) & (x[:, features.FEATURE_NAMES.index("voicing")]
-                               >= features.VOICING_THRESHOLD)
-    f0 = x[voiced, features.FEATURE_NAMES.index("f0_semitone")]
-    return float(f0.mean()) if len(f0) else float("nan")
-
-
 def f0_split(segments: list[np.ndarray]) -> np.ndarray:
     """1 (high) where a detected utterance's mean F0 is above the recording's median."""
     f0 = np.array([mean_f0(features.extract(y)) for y in segments])
@@ -183,7 +175,8 @@ def score(truth, detected, answers, heard_from: float = 0.0) -> tuple[float, int
 
 def classify(recognizer, segments) -> np.ndarray:
     """P(high) of each detected utterance in order, with one fresh stream: the same
-    per-utterance step (features, running statistics, model) as the end-to-end run."""
+    per-utterance step (features, running statistics, model, the stream's pitch rank)
+    as the end-to-end run."""
     stream = recognizer.stream()
     return np.array([stream.classify(y, 0.0).p_high for y in segments])
 

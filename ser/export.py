@@ -42,7 +42,10 @@ calibration on that member's validation speakers), ``heads`` (name -> list of cl
 head; ``arousal`` is ``["low", "high"]``), ``feature_names`` and
 ``feature_version`` (must match :mod:`ser.features`), ``normalization``
 (``mode`` used in training, ``adapt`` default at inference, ``prior_frames``,
-``mean_weight``, see :mod:`ser.normalize`; ``file_switch_frames``, below),
+``mean_weight``, see :mod:`ser.normalize`; ``file_switch_frames``, below; the stream
+options ``stream_answer``, ``auto`` or the members that answer every utterance of a stream,
+and ``f0_rank_weight`` / ``f0_rank_prior``, the share of the utterance's pitch rank among
+its stream's in a stream's P(high), :mod:`ser.pitch_rank`; absent: ``auto`` and 0),
 ``member_context`` (optional list of K, ``"speaker"`` or ``"file"``: how each
 member's training inputs were normalised; absent means all ``speaker``),
 ``norm_count``, and free-form

@@ -30,6 +30,7 @@ import numpy as np
 from ser import audio, features
 from ser.listen import Listener, bandwidth
 from ser.listen.crosstalk import Attribution, CrossTalk
+from ser.pitch_rank import PitchRank, mean_f0
 from ser.runtime import ArousalModel
 from ser.segment import FRAME_SECONDS, StreamSegmenter, Utterance
 from ser.vad import GMMVad
@@ -176,6 +177,14 @@ class StreamRecognizer:
         self.segmenter = StreamSegmenter(FRAME_SECONDS, recognizer.min_silence,
                                          recognizer.min_utterance)
         self.normalizer = normalizer if normalizer is not None else self.model.normalizer()
+        # stream options of the model (ser/export.py): which members answer a stream's
+        # utterances, and the share of the utterance's pitch rank in the stream
+        norm = self.model.config.get("normalization", {})
+        answer = norm.get("stream_answer", "auto")
+        self.answer = None if answer == "auto" else answer
+        self.f0_rank_weight = float(norm.get("f0_rank_weight", 0.0))
+        self.pitch_rank = (PitchRank(float(norm.get("f0_rank_prior", 2.0)))
+                           if self.f0_rank_weight > 0 else None)
         self._buffer = np.zeros(0, np.float32)
         self._buffer_start = 0  # stream sample index of _buffer[0]
         self._partial_frame: int | None = None  # open utterance already classified in part
@@ -200,7 +209,10 @@ class StreamRecognizer:
         """Classify one utterance's samples with this stream's running statistics."""
         x = features.extract(y)
         self.normalizer.update(x)
-        p_high = float(self.model.p_high([x], self.normalizer.stats())[0])
+        p_high = float(self.model.p_high([x], self.normalizer.stats(), answer=self.answer)[0])
+        if self.pitch_rank is not None:
+            rank = self.pitch_rank.update(mean_f0(x))
+            p_high = (1.0 - self.f0_rank_weight) * p_high + self.f0_rank_weight * rank
         self.utterances += 1
         label = "high" if p_high >= self.recognizer.threshold else "low"
         return UtteranceResult(start, start + len(y) / audio.SR, label, p_high)

@@ -342,6 +342,10 @@ class Normalisation:
         self.keep_offset = float(norm.get("keep_offset", 0.0))
         if not 0.0 <= self.keep_offset < 1.0:  # load() names the file
             raise ValueError("normalization.keep_offset must be in [0, 1)")
+        if norm.get("stream_answer", "auto") not in ("auto", "speaker", "file", "both"):
+            raise ValueError("normalization.stream_answer must be auto, speaker, file or both")
+        if not 0.0 <= float(norm.get("f0_rank_weight", 0.0)) <= 1.0:
+            raise ValueError("normalization.f0_rank_weight must be in [0, 1]")
         self.adapt_default = norm.get("adapt", "speaker")
 
     def prepare(self, features: np.ndarray, stats: Stats | None = None) -> np.ndarray:

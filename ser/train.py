@@ -69,7 +69,8 @@ DEFAULTS: dict = {
     "features": {"decimate": 4, "clip": 6.0, "trim_margin": None},
     "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0,
                       "stream_prior_frames": None, "file_switch_frames": 1000.0,
-                      "speaker_answer": "speaker", "keep_offset": 0.0},
+                      "speaker_answer": "speaker", "keep_offset": 0.0,
+                      "stream_answer": "auto", "f0_rank_weight": 0.0, "f0_rank_prior": 2.0},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
     "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
               "attention_dim": 64, "input_stats": False},
@@ -113,6 +114,12 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
         raise InputError(path or "config", "normalization.mode must be global, corpus or speaker")
     if cfg["normalization"]["speaker_answer"] not in ("speaker", "both"):
         raise InputError(path or "config", "normalization.speaker_answer must be speaker or both")
+    if cfg["normalization"]["stream_answer"] not in ("auto", "speaker", "file", "both"):
+        raise InputError(path or "config",
+                         "normalization.stream_answer must be auto, speaker, file or both")
+    rank = cfg["normalization"]["f0_rank_weight"]
+    if isinstance(rank, bool) or not isinstance(rank, (int, float)) or not 0 <= rank <= 1:
+        raise InputError(path or "config", "normalization.f0_rank_weight must be in [0, 1]")
     keep = cfg["normalization"]["keep_offset"]
     if isinstance(keep, bool) or not isinstance(keep, (int, float)) or not 0 <= keep < 1:
         raise InputError(path or "config", "normalization.keep_offset must be in [0, 1)")
