@@ -194,7 +194,11 @@ def load_model(path, sets):
     for assignment in sets:
         key, value = assignment.split("=", 1)
         section, name = key.split(".", 1)
-        config.setdefault(section, {})[name] = json.loads(value)
+        try:
+            parsed = json.loads(value)
+        except ValueError:  # a bare word: a string setting such as stream_answer=file
+            parsed = value
+        config.setdefault(section, {})[name] = parsed
     return ArousalModel(config, arrays, str(path))
 
 
