@@ -84,3 +84,26 @@ def test_stream_fuses_the_rank_at_its_weight_and_answers_with_the_members_named(
 def test_bad_stream_options_are_refused(norm):
     with pytest.raises(ValueError, match="normalization"):
         _model(**norm)
+
+
+def test_stream_options_recipe_sets_them_and_keeps_every_array(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "recipes" / "aggregate" / "stream_options.py"
+    spec = importlib.util.spec_from_file_location("stream_options", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "m.npz"
+    model = module.with_stream_options(DEFAULT_MODEL, out, {"stream_answer": "file",
+                                                            "f0_rank_weight": 0.4})
+    assert model.config["normalization"]["stream_answer"] == "file"
+    assert model.config["normalization"]["f0_rank_weight"] == 0.4
+    with np.load(DEFAULT_MODEL) as a, np.load(out) as b:
+        assert set(a.files) == set(b.files)
+        for k in a.files:
+            if k != "config":
+                assert np.array_equal(a[k], b[k]), k
+    with pytest.raises(Exception, match="f0_rank_weight"):
+        module.with_stream_options(DEFAULT_MODEL, tmp_path / "bad.npz", {"f0_rank_weight": 2})
+    assert not (tmp_path / "bad.npz").exists() and not list(tmp_path.glob("*.tmp.npz"))
