@@ -43,7 +43,7 @@ sys.path.insert(0, str(REPO))
 
 from ser import audio, features, manifest  # noqa: E402
 from ser.errors import cli_guard  # noqa: E402
-from ser.normalize import active_mask  # noqa: E402
+from ser.pitch_rank import mean_f0  # noqa: E402
 
 SR = audio.SR
 BENCH_CORPORA = ("ased", "emotiontts")
@@ -68,18 +68,35 @@ def trained_on(model) -> tuple[set[str], set[str]]:
     return corpora, set(data.get("exclude_speakers") or [])
 
 
-def held_out_speakers(model, root: Path | None) -> dict[str, list[tuple[dict, Path]]]:
-    """speaker -> labelled (row, audio path) of every bench-corpus speaker the model never heard."""
-    corpora, excluded = trained_on(model)
+def bench_speakers(root: Path | None) -> dict[str, list[tuple[dict, Path]]]:
+    """speaker -> labelled (row, audio path) of every bench-corpus speaker."""
     out: dict[str, list] = {}
     for corpus in BENCH_CORPORA:
         path = REPO / "data_manifests" / f"{corpus}.jsonl"
-        rows = manifest.read(path)
-        if corpus in corpora:
-            rows = [r for r in rows if r["speaker"] in excluded]
-        rows = [r for r in rows if r["arousal"] in ("high", "low")]
+        rows = [r for r in manifest.read(path) if r["arousal"] in ("high", "low")]
         for row, p in zip(rows, manifest.resolve_all(rows, path, root), strict=True):
             out.setdefault(row["speaker"], []).append((row, p))
+    return out
+
+
+def heard(model, speaker: str) -> bool:
+    """Whether the model's training heard this bench speaker (its corpus, not excluded)."""
+    corpora, excluded = trained_on(model)
+    return speaker.split("_")[0] in corpora and speaker not in excluded
+
+
+def halves(speakers: dict[str, list]) -> dict[str, list[str]]:
+    """Every bench speaker with a usable recording, alternately per corpus into the
+    ``tune`` and ``report`` halves. The halves do not depend on the model, so a model
+    trained on these corpora holds out the report half (``data.exclude_speakers``)
+    and is scored on the very speakers the three-corpus model was."""
+    out: dict[str, list[str]] = {"tune": [], "report": [], "all": []}
+    for corpus in BENCH_CORPORA:
+        eligible = [s for s in sorted(speakers) if s.startswith(corpus + "_")
+                    and plan(speakers[s], s) is not None]
+        out["tune"] += eligible[0::2]
+        out["report"] += eligible[1::2]
+        out["all"] += eligible
     return out
 
 
@@ -130,14 +147,6 @@ def build(speaker: str, clips, condition: str, out: Path) -> list[tuple[float, f
     return truth
 
 
-def mean_f0(x: np.ndarray) -> float:
-    """Mean F0 (semitones) over an utterance's voiced active frames (nan if none)."""
-    voiced = active_mask(x) & (x[:, features.FEATURE_NAMES.index("voicing")]
-                               >= features.VOICING_THRESHOLD)
-    f0 = x[voiced, features.FEATURE_NAMES.index("f0_semitone")]
-    return float(f0.mean()) if len(f0) else float("nan")
-
-
 def f0_split(segments: list[np.ndarray]) -> np.ndarray:
     """1 (high) where a detected utterance's mean F0 is above the recording's median."""
     f0 = np.array([mean_f0(features.extract(y)) for y in segments])
@@ -166,7 +175,8 @@ def score(truth, detected, answers, heard_from: float = 0.0) -> tuple[float, int
 
 def classify(recognizer, segments) -> np.ndarray:
     """P(high) of each detected utterance in order, with one fresh stream: the same
-    per-utterance step (features, running statistics, model) as the end-to-end run."""
+    per-utterance step (features, running statistics, model, the stream's pitch rank)
+    as the end-to-end run."""
     stream = recognizer.stream()
     return np.array([stream.classify(y, 0.0).p_high for y in segments])
 
@@ -184,7 +194,11 @@ def load_model(path, sets):
     for assignment in sets:
         key, value = assignment.split("=", 1)
         section, name = key.split(".", 1)
-        config.setdefault(section, {})[name] = json.loads(value)
+        try:
+            parsed = json.loads(value)
+        except ValueError:  # a bare word: a string setting such as stream_answer=file
+            parsed = value
+        config.setdefault(section, {})[name] = parsed
     return ArousalModel(config, arrays, str(path))
 
 
@@ -210,16 +224,16 @@ def main(argv=None) -> int:
     model = load_model(args.model, args.set)
     recognizer = Recognizer(args.model)
     recognizer.model = model
-    speakers = held_out_speakers(model, args.data_root)
+    speakers = bench_speakers(args.data_root)
     chosen = []
     for corpus in BENCH_CORPORA:
-        eligible = [s for s in sorted(speakers) if s.startswith(corpus + "_")
-                    and plan(speakers[s], s) is not None]
-        halves = {"tune": eligible[0::2], "report": eligible[1::2], "all": eligible}
-        chosen += halves[args.speakers][: args.max_per_corpus]
+        unheard = [s for s in halves(speakers)[args.speakers]
+                   if s.startswith(corpus + "_") and not heard(model, s)]
+        chosen += unheard[: args.max_per_corpus]
     if not chosen:
-        print("bench_sessions: no held-out speaker with 150 s of both classes "
-              "(are the ased/emotiontts corpora under the data root?)", file=sys.stderr)
+        print("bench_sessions: no held-out speaker with 150 s of both classes in the "
+              f"{args.speakers} half (are the ased/emotiontts corpora under the data root, "
+              "and did the model's training leave them out?)", file=sys.stderr)
         return 2
     conditions = [c for c in args.conditions.split(",") if c]
     rows = []

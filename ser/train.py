@@ -69,14 +69,16 @@ DEFAULTS: dict = {
     "features": {"decimate": 4, "clip": 6.0, "trim_margin": None},
     "normalization": {"mode": "speaker", "prior_frames": 3000.0, "mean_weight": 1.0,
                       "stream_prior_frames": None, "file_switch_frames": 1000.0,
-                      "speaker_answer": "speaker", "keep_offset": 0.0},
+                      "speaker_answer": "speaker", "keep_offset": 0.0,
+                      "stream_answer": "auto", "f0_rank_weight": 0.0, "f0_rank_prior": 2.0},
     "augment": {"copies": 0, "speed": [0.9, 1.1], "gain_db": [-6.0, 6.0], "snr_db": [10.0, 30.0]},
     "model": {"hidden": 128, "layers": 2, "dropout": 0.3, "pooling": "attention",
               "attention_dim": 64, "input_stats": False},
     "tasks": {"arousal": 1.0, "gender": 0.3, "valence": 0.3, "naturalness": 0.3},
     "train": {"epochs": 30, "batch_size": 32, "lr": 2e-3, "weight_decay": 1e-4, "patience": 6,
               "seed": 0, "threads": 1, "grad_clip": 1.0, "balance": True, "min_epochs": 3,
-              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0, "workers": "auto"},
+              "aux_decay": 1.0, "ensemble": 1, "file_ensemble": 0, "workers": "auto",
+              "epoch_items": None},
     "anchor": {"weight": 0.0, "c": 0.01, "prior_utterances": 1.0},
     "output": "runs/model",
 }
@@ -112,6 +114,12 @@ def load_config(path: str | Path | None, overrides: dict | None = None) -> dict:
         raise InputError(path or "config", "normalization.mode must be global, corpus or speaker")
     if cfg["normalization"]["speaker_answer"] not in ("speaker", "both"):
         raise InputError(path or "config", "normalization.speaker_answer must be speaker or both")
+    if cfg["normalization"]["stream_answer"] not in ("auto", "speaker", "file", "both"):
+        raise InputError(path or "config",
+                         "normalization.stream_answer must be auto, speaker, file or both")
+    rank = cfg["normalization"]["f0_rank_weight"]
+    if isinstance(rank, bool) or not isinstance(rank, (int, float)) or not 0 <= rank <= 1:
+        raise InputError(path or "config", "normalization.f0_rank_weight must be in [0, 1]")
     keep = cfg["normalization"]["keep_offset"]
     if isinstance(keep, bool) or not isinstance(keep, (int, float)) or not 0 <= keep < 1:
         raise InputError(path or "config", "normalization.keep_offset must be in [0, 1)")
@@ -328,6 +336,16 @@ def _batches(lengths: list[int], idx: list[int], batch_size: int, rng: random.Ra
     return batches
 
 
+def _epoch_draw(train_idx: list[int], cap, rng: random.Random) -> list[int]:
+    """The items of one epoch: all of them, or a fresh draw of ``cap`` where there are
+    more (``train.epoch_items``). Why: an aggregate of five corpora is 2.5 times the
+    three, and early stopping wants to look more often than once per pass; a training
+    set under the cap (one corpus's LOSO, the three corpora) trains exactly as before."""
+    if not cap or len(train_idx) <= int(cap):
+        return train_idx
+    return rng.sample(list(train_idx), int(cap))
+
+
 def _logits(model, inputs, idx, batch_size=128) -> dict[str, torch.Tensor]:
     model.eval()
     outs: dict[str, list] = {}
@@ -416,7 +434,8 @@ def fit(items: list[Item], inputs: list[np.ndarray], train_idx: list[int], val_i
     for epoch in range(1, int(t["epochs"]) + 1):
         start = time.perf_counter()
         train_model.train()
-        batches = _batches(lengths, train_idx, int(t["batch_size"]), rng)
+        batches = _batches(lengths, _epoch_draw(train_idx, t.get("epoch_items"), rng),
+                           int(t["batch_size"]), rng)
         if world > 1:
             per = len(batches) // world
             batches = batches[rank * per : (rank + 1) * per]
