@@ -390,16 +390,29 @@ def run_reference(binary: str, dp: Path, pp: Path, limit: float) -> tuple[str | 
     return ("\n".join(groups[-1]) + "\n" if groups else None), time.perf_counter() - t0
 
 
-def bench_references(checker: Checker, rng, instances, limit: float, refs: dict[str, str]) -> list[Row]:
-    """POPF / OPTIC on the same IPC instances; a plan counts when VAL (else ours) accepts it."""
+def bench_references(checker: Checker, rng, instances, limit: float, refs: dict[str, str],
+                     cache: Path | None = None) -> list[Row]:
+    """POPF / OPTIC on the same IPC instances; a plan counts when VAL (else ours) accepts it.
+
+    ``cache``: a JSON file of earlier runs (planner binary, instance, limit -> plan text and
+    seconds); a run found there is not repeated (the reference planners do not change),
+    but its plan is checked again."""
     rows = []
+    memo = json.loads(cache.read_text()) if cache is not None and cache.exists() else {}
     for name, binary in refs.items():
         for dom in IPC_DOMAINS:
             for i in instances:
                 dp, pp = PDDL_ROOT / dom / "domain.pddl", PDDL_ROOT / dom / "instances" / f"instance-{i}.pddl"
                 if not pp.exists():
                     continue
-                text, s = run_reference(binary, dp, pp, limit)
+                key = f"{binary} {dom} {i} {limit:g}"
+                if key in memo:
+                    text, s = memo[key]
+                else:
+                    text, s = run_reference(binary, dp, pp, limit)
+                    if cache is not None:
+                        memo[key] = [text, s]
+                        cache.write_text(json.dumps(memo, indent=0))
                 if text is None:
                     _add(rows, Row(f"{dom} [{name}]", f"instance-{i}", "no plan", s, None, "(ref)", True))
                     continue
@@ -601,6 +614,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-ipc", action="store_true")
     ap.add_argument("--only-ipc", action="store_true", help="just the IPC coverage part")
     ap.add_argument("--jobs", type=int, default=1, help="IPC instances planned at once")
+    ap.add_argument("--reference-cache", type=Path, metavar="FILE",
+                    help="JSON file of POPF/OPTIC runs: reused when present, extended when not")
+    ap.add_argument("--only-references", action="store_true",
+                    help="IPC part: just the reference planners (e.g. to fill --reference-cache)")
     ap.add_argument("--mutants", type=int, default=4, help="mutated plans per plan compared with VAL")
     ap.add_argument("--feature-mutants", type=int, default=40,
                     help="mutated plans per feature-test plan compared with VAL (default 40)")
@@ -625,6 +642,8 @@ def main(argv: list[str] | None = None) -> int:
     ref_rows: list[Row] = []
     if args.only_features:
         args.only_ipc = args.no_ipc = True
+    if args.only_references:
+        args.only_ipc = True
     paper_row, paper_plan = bench_paper(checker, rng)
     if not args.only_ipc:
         rows.append(paper_row)
@@ -654,11 +673,12 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 instances = [int(x) for x in spec.split(",")]
             limit = args.ipc_limit or (20.0 if args.quick else 60.0)
-            rows += bench_ipc(checker, rng, instances, limit, args.jobs)
+            if not args.only_references:
+                rows += bench_ipc(checker, rng, instances, limit, args.jobs)
             refs = reference_planners()
             if refs:
                 print("reference planners: " + ", ".join(f"{n} {p}" for n, p in refs.items()))
-                ref_rows = bench_references(checker, rng, instances, limit, refs)
+                ref_rows = bench_references(checker, rng, instances, limit, refs, args.reference_cache)
             else:
                 print("reference planners: none on PATH (popf / popf3-clp, optic / optic-clp): "
                       "no side-by-side comparison")

@@ -191,7 +191,7 @@ def _sequential_first_plan(monkeypatch, task):
     """Make the first search return a known-bad plan: solo a, then solo b (makespan 6.001)."""
     from planner.search import search as S
 
-    def bad_first(self, root, deadline, max_plateau=3000):
+    def bad_first(self, root, deadline, max_plateau=3000, fallback=True):
         node = root
         for x in ("a", "b"):
             node = self.apply(node, ("start", task.action_index[("solo", (x,))].index, 3.0))

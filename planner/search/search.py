@@ -72,9 +72,10 @@ class Node:
 class Searcher:
     """Search machinery shared by the first-plan and the improving searches."""
 
-    def __init__(self, task: Task):
+    def __init__(self, task: Task, sequential: bool = False, heuristic: RelaxedPlanHeuristic | None = None):
         self.task = task
-        self.h = RelaxedPlanHeuristic(task)
+        self.sequential = sequential
+        self.h = heuristic or RelaxedPlanHeuristic(task)
         self.by_atom: dict[int, list[int]] = {}
         self.free: list[int] = []
         for a in task.actions:
@@ -177,7 +178,18 @@ class Searcher:
         of action ids is generated (the other orders reach the same state).
         ``only``: start just these actions, each with at most two durations (the
         shortest that reaches a threshold, and the longest): the helpful pass of EHC.
+        Sequential searchers end what is running first, then offer ("seq", action,
+        duration): the action's start and its end, one after the other.
         """
+        if self.sequential:
+            if node.running:
+                yield ("end",)
+                return
+            for a in self.applicable(node):
+                if only is None or a.index in only:
+                    for d in self.durations(a, node.values):
+                        yield ("seq", a.index, d)
+            return
         last = node.step
         same_epoch = last is not None and last[0] == "start" and abs(last[2] - node.time) <= TOLERANCE
         for a in self.applicable(node):
@@ -213,6 +225,11 @@ class Searcher:
 
     def apply(self, node: Node, op) -> Node | None:
         """The successor, or None when the happening breaks a condition or separation."""
+        if op[0] == "seq":  # start, then end at once (nothing else runs meanwhile)
+            child = self.apply(node, ("start", op[1], op[2]))
+            if child is not None and child.running:
+                child = self.apply(child, ("end",))
+            return child
         task = self.task
         til = self.tils[node.til][0] if node.til < len(self.tils) else INF
         n_til = node.til
@@ -296,11 +313,12 @@ class Searcher:
         return self.h(node.atoms, node.values, run, node.time)
 
     # ----------------------------------------------------------------- search
-    def ehc(self, root: Node, deadline: float, max_plateau: int = 3000):
+    def ehc(self, root: Node, deadline: float, max_plateau: int = 3000, fallback: bool = True):
         """Enforced hill-climbing (FF): breadth-first from the current node to a better h.
 
         Helpful successors (relaxed-plan starts, ends) first, all successors if that fails.
-        Fast on the IPC domains; on a wide plateau it hands over to ``eager`` from there.
+        Fast on the IPC domains; on a wide plateau it hands over to ``eager`` from there
+        (``fallback``), or gives up (None).
         """
         node, h = root, self.evaluate(root)
         if h[0] == INF:
@@ -312,6 +330,8 @@ class Searcher:
                 if step is not None:
                     break
             if step is None:  # a wide plateau: best-first search from here, then from the root
+                if not fallback:
+                    return None
                 goal, _ = self.eager(node, deadline)
                 return goal
             node, h = step
@@ -326,7 +346,7 @@ class Searcher:
                 # most promising first: the climb stops at the first better child
                 rank = {a: r for r, a in enumerate(h[4])}
                 ops = sorted(self.successors(node, set(h[2]) if helpful_only else None),
-                             key=lambda op: (-1 if h[3] else len(rank)) if op[0] != "start"
+                             key=lambda op: (-1 if h[3] else len(rank)) if op[0] in ("end", "til")
                              else rank.get(op[1], len(rank) + 1))
                 for op in ops:
                     child = self.apply(node, op)
@@ -400,9 +420,82 @@ class Searcher:
                     best_h, boost = hc[0], 1000
                 entry = (key(child, hc), child, hc)
                 heapq.heappush(queues[1], entry)
-                if (op[0] != "start" and (h[3] or not preferred)) or (op[0] == "start" and op[1] in preferred):
+                if (op[0] in ("end", "til") and (h[3] or not preferred)) or (op[0] in ("start", "seq") and op[1] in preferred):
                     heapq.heappush(queues[0], entry)
         return None, True
+
+
+def sequential_first(task: Task) -> bool:
+    """Whether the first plan is worth seeking with one action at a time (then compressed).
+
+    Temporally simple tasks need no concurrency: each action's start and end may happen
+    back to back. Signs that one may need it: timed literals, continuous change, an action
+    that gives at its start what it takes back at its end (or writes a fluent at both ends),
+    a free duration (the search would choose among several). The test only picks the order
+    of the searches: a sequential search that finds nothing hands over to the temporal one.
+    """
+    if task.tils or task.continuous:
+        return False
+    for a in task.actions:
+        if not a.durative:
+            continue
+        if a.end_duration or not any(op == "=" for op, _ in a.duration):
+            return False
+        s, e = a.start.effect, a.end.effect
+        if s.add & e.delete or {f for _, f, _ in s.num} & {f for _, f, _ in e.num}:
+            return False
+    return True
+
+
+def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
+    """Greedy best-first search with deferred evaluation (Fast Downward's lazy greedy search).
+
+    A successor is queued under its parent's h and evaluated only when it is taken out;
+    successors by preferred operators (the relaxed plan's first actions) also go to a
+    second queue, taken in turn and, after each gain in h, a thousand times in a row.
+    Far fewer evaluations than the eager search where the branching is wide.
+    Returns (goal node or None, exhausted flag).
+    """
+    counter = itertools.count()
+    queues: tuple[list, list] = ([], [])
+    closed: set = set()
+    h0 = searcher.evaluate(root)
+    if h0[0] == INF:
+        return None, True
+    heapq.heappush(queues[1], (h0[0], next(counter), root, None))
+    best_h, boost, turn = h0[0], 0, 0
+    while queues[0] or queues[1]:
+        if _time.monotonic() > deadline:
+            return None, False
+        turn += 1
+        use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
+        if not queues[use]:
+            use = 1 - use
+        boost = max(0, boost - 1)
+        _, _, parent, op = heapq.heappop(queues[use])
+        node = parent if op is None else searcher.apply(parent, op)
+        searcher.generated += 1
+        if node is None:
+            continue
+        k = node.key()
+        if k in closed:
+            continue
+        closed.add(k)
+        if searcher.is_goal(node):
+            return node, False
+        h = searcher.evaluate(node) if op is not None else h0
+        if h[0] == INF:
+            continue
+        searcher.expanded += 1
+        if h[0] < best_h:
+            best_h, boost = h[0], 1000
+        preferred = set(h[2])
+        for child_op in searcher.successors(node):
+            entry = (h[0], next(counter), node, child_op)
+            heapq.heappush(queues[1], entry)
+            if child_op[0] in ("end", "til") or child_op[1] in preferred:
+                heapq.heappush(queues[0], entry)
+    return None, True
 
 
 def _snap(task: Task, i: int, kind: str):
@@ -590,7 +683,19 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
             stats["incumbent"] = f"makespan {got[0]:.3f}"
             offer(got[0], got[1], "incumbent")
             improve(got[1], t0 + time_limit / 3)  # the rest of the time for the search's own plans
-    goal, exhausted = searcher.ehc(root, deadline), False
+    # the temporal search first (it overlaps actions as it goes); on a temporally simple task
+    # it gets a tenth of the time, then one action at a time, compressed afterwards
+    simple = sequential_first(task)
+    goal, exhausted, how = searcher.ehc(root, t0 + time_limit * (0.1 if simple else 1.0)), False, "temporal"
+    if goal is None and simple:
+        one = Searcher(task, sequential=True, heuristic=searcher.h)
+        until = t0 + 0.8 * time_limit
+        goal, how = one.ehc(root, until, max_plateau=600, fallback=False), "sequential"
+        if goal is None:
+            goal, _ = lazy_gbfs(one, root, until)
+        for k in ("expanded", "evaluated", "generated"):
+            setattr(searcher, k, getattr(searcher, k) + getattr(one, k))
+        how = "sequential" if goal is not None else "temporal"
     if goal is None:
         goal, exhausted = searcher.eager(root, deadline)
     if goal is None and not best:
@@ -600,6 +705,7 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     if goal is not None:
         rounds = 1
         stats["first_plan_s"] = round(_time.monotonic() - t0, 3)
+        stats["first_search"] = how
         seq, makespan = _finish_seq(task, root, fixed, goal)
         offer(makespan, seq, "search")
         improve(seq)
@@ -608,7 +714,7 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
         return patience is None or _time.monotonic() - last_gain[0] < patience
 
     if anytime and goal is not None:  # bounded greedy restarts: each must end earlier (in search time)
-        bound = goal.time
+        bound = goal.time if how == "temporal" else best[0]  # a sequence's own end means little
         while _time.monotonic() < deadline and patient():
             # half the patience for the search, the rest for the local search's kicks below
             until = deadline if patience is None else min(deadline, last_gain[0] + patience / 2)
