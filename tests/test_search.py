@@ -262,3 +262,66 @@ def test_overdue_running_action_ends_now():
                   (Running("comfort", ("c2",), 0.0, 20.0),))
     p = plan(task, state=state, time_limit=5)
     assert p.steps and all(s.time >= 25.0 for s in p.steps)
+
+
+WINDOW = """(define (domain window) (:requirements :durative-actions)
+ (:predicates (open) (done))
+ (:durative-action hold :parameters () :duration (= ?duration 5)
+  :condition (at start (not (open))) :effect (and (at start (open)) (at end (not (open)))))
+ (:durative-action pass :parameters () :duration (= ?duration 1)
+  :condition (over all (open)) :effect (at end (done))))"""
+WINDOW_PROBLEM = "(define (problem p) (:domain window) (:init) (:goal (done)))"
+
+
+def test_which_tasks_are_searched_one_action_at_a_time_first():
+    from planner.search.search import sequential_first
+
+    lock = _task(LOCK, LOCK_PROBLEM)
+    assert sequential_first(lock)  # fixed durations, a lock taken at start and given back at end
+    assert not sequential_first(_task())  # comfort's duration is free
+    # hold's start gives what its end takes back: pass must run inside it
+    assert not sequential_first(_task(WINDOW, WINDOW_PROBLEM))
+
+
+def test_sequential_search_runs_one_action_at_a_time_and_the_plan_is_compressed():
+    from planner.search.search import Searcher, _finish_seq, _root, lazy_gbfs
+
+    task = _task(LOCK, LOCK_PROBLEM)
+    one = Searcher(task, sequential=True)
+    root, fixed = _root(task, None)
+    ops = list(one.successors(root))
+    assert {op[0] for op in ops} == {"seq"}
+    assert all(one.apply(root, op).running == () for op in ops)  # started and ended at once
+    for search in (lambda: one.ehc(root, 1e18), lambda: lazy_gbfs(one, root, 1e18)[0]):
+        goal = search()
+        assert goal is not None and one.is_goal(goal)
+        node = goal
+        while node.parent is not None:  # nothing ever runs beside the last start
+            assert len(node.running) <= 1
+            node = node.parent
+        seq, makespan = _finish_seq(task, root, fixed, goal)
+        assert check(task, seq) is None
+        assert makespan <= goal.time  # compressed: the independent team actions overlap
+    # the pass action only fits inside hold: a sequential search finds nothing, exhaustively
+    window = _task(WINDOW, WINDOW_PROBLEM)
+    root, _ = _root(window, None)
+    assert lazy_gbfs(Searcher(window, sequential=True), root, 1e18) == (None, True)
+
+
+def test_sequential_search_takes_over_when_the_temporal_one_fails(monkeypatch):
+    from planner.search import search as S
+
+    task = _task(LOCK, LOCK_PROBLEM)
+    real = S.Searcher.ehc
+
+    def temporal_fails(self, root, deadline, **kw):
+        return real(self, root, deadline, **kw) if self.sequential else None
+
+    monkeypatch.setattr(S.Searcher, "ehc", temporal_fails)
+    p = plan(task, time_limit=5)
+    assert p.stats["first_search"] == "sequential"
+    assert _valid(task, p) is None
+    # a task that needs concurrency still gets its plan from the temporal search
+    window = _task(WINDOW, WINDOW_PROBLEM)
+    q = plan(window, time_limit=5)
+    assert q.stats["first_search"] == "temporal" and _valid(window, q) is None

@@ -453,7 +453,8 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
     A successor is queued under its parent's h and evaluated only when it is taken out;
     successors by preferred operators (the relaxed plan's first actions) also go to a
     second queue, taken in turn and, after each gain in h, a thousand times in a row.
-    Far fewer evaluations than the eager search where the branching is wide.
+    Far fewer evaluations than the eager search where the branching is wide (though on
+    driverlog's plateaus EHC's own fallback does better: it is tried first).
     Returns (goal node or None, exhausted flag).
     """
     counter = itertools.count()
@@ -689,8 +690,8 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     goal, exhausted, how = searcher.ehc(root, t0 + time_limit * (0.1 if simple else 1.0)), False, "temporal"
     if goal is None and simple:
         one = Searcher(task, sequential=True, heuristic=searcher.h)
-        until = t0 + 0.8 * time_limit
-        goal, how = one.ehc(root, until, max_plateau=600, fallback=False), "sequential"
+        until = t0 + 0.95 * time_limit
+        goal = one.ehc(root, until)  # on a plateau: eager from there, then lazy from the root
         if goal is None:
             goal, _ = lazy_gbfs(one, root, until)
         for k in ("expanded", "evaluated", "generated"):
