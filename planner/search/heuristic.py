@@ -168,6 +168,18 @@ class RelaxedPlanHeuristic:
                     v.append(evaluate(c[1], probe))
                 if v[1] != v[0] and abs((v[2] - v[1]) - (v[1] - v[0])) < 1e-9:
                     self.lin[na + i] = (f, v[0], v[1] - v[0], c[0])
+        # which conditions a widening can newly satisfy: a linear one needs its fluent's upper
+        # (or lower) bound to move its way; others are tried whenever the fluent widens
+        self.cond_when: dict[tuple[int, bool], list[int]] = {}  # (fluent, upper bound moved)
+        for f, cs in self.cond_by_fluent.items():
+            for c in cs:
+                x = self.lin.get(c)
+                if x is None or x[0] != f or x[3] not in (">=", ">", "<=", "<"):
+                    sides = (True, False)
+                else:
+                    sides = ((x[2] > 0) == (x[3] in (">=", ">")),)
+                for up in sides:
+                    self.cond_when.setdefault((f, up), []).append(c)
         lin_fl = {x[0] for x in self.lin.values()}
         self.harm = [tuple((op, f, e) for snap in (a.start, a.end) for op, f, e in snap.effect.num
                            if f in lin_fl and op in ("increase", "decrease", "assign"))
@@ -225,6 +237,7 @@ class RelaxedPlanHeuristic:
                     open_f[f] += 1
         heapq.heapify(heap)
         read = self.effect_reads
+        cond_when = self.cond_when
         dur = {}
         pending_num = []  # (time, action) for numeric effects of fired actions
 
@@ -265,11 +278,14 @@ class RelaxedPlanHeuristic:
                     nlo, nhi = a, b
                 else:  # scale-up / scale-down: let the range open up
                     nlo, nhi = -INF, INF
-                if nlo < lo[f] or nhi > hi[f]:
-                    lo[f], hi[f] = min(lo[f], nlo), max(hi[f], nhi)
-                    touched.add(f)
-            for f in touched:
-                for c in self.cond_by_fluent.get(f, ()):
+                if nhi > hi[f]:
+                    hi[f] = nhi
+                    touched.add((f, True))
+                if nlo < lo[f]:
+                    lo[f] = nlo
+                    touched.add((f, False))
+            for side in touched:
+                for c in cond_when.get(side, ()):
                     if ftime[c] == INF and satisfiable(self.conds[c - na], lo, hi, 0.001, INF):
                         ftime[c], sup[c] = t, i
                         for g in self.cond_fluents[c - na]:
