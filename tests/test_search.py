@@ -325,3 +325,24 @@ def test_sequential_search_takes_over_when_the_temporal_one_fails(monkeypatch):
     window = _task(WINDOW, WINDOW_PROBLEM)
     q = plan(window, time_limit=5)
     assert q.stats["first_search"] == "temporal" and _valid(window, q) is None
+
+
+def test_randomised_restarts_find_other_valid_plans(pddl_bench_root):
+    from planner.search import search as S
+
+    base = pddl_bench_root / "ipc-2002" / "driverlog-time-simple-automatic"
+    task = ground(*load(base / "domain.pddl", base / "instances" / "instance-3.pddl"))
+    root, fixed = S._root(task, None)
+    one = S.Searcher(task, sequential=True)
+    plain = S._finish_seq(task, root, fixed, one.ehc(root, 1e18, fallback=False))[0]
+    rng, found = __import__("random").Random(1), set()
+    for _ in range(4):
+        seq, _ = S._finish_seq(task, root, fixed, one.ehc(root, 1e18, fallback=False, rng=rng))
+        assert check(task, seq) is None
+        found.add(tuple((h.kind, h.action) for h in seq))
+    assert len(found) > 1 or found != {tuple((h.kind, h.action) for h in plain)}
+    # nothing better ever comes: the restarts stop after RESTARTS in a row, each plan offered
+    offered = []
+    n = S._restarts(task, S.Searcher(task), root, fixed, __import__("time").monotonic() + 60, lambda: True,
+                    lambda m, seq, how: offered.append((m, how)), lambda seq: None, lambda: 0.0)
+    assert n == S.RESTARTS and len(offered) == n and {h for _, h in offered} == {"restart"}

@@ -313,12 +313,14 @@ class Searcher:
         return self.h(node.atoms, node.values, run, node.time)
 
     # ----------------------------------------------------------------- search
-    def ehc(self, root: Node, deadline: float, max_plateau: int = 3000, fallback: bool = True):
+    def ehc(self, root: Node, deadline: float, max_plateau: int = 3000, fallback: bool = True,
+            rng: random.Random | None = None):
         """Enforced hill-climbing (FF): breadth-first from the current node to a better h.
 
         Helpful successors (relaxed-plan starts, ends) first, all successors if that fails.
         Fast on the IPC domains; on a wide plateau it hands over to ``eager`` from there
-        (``fallback``), or gives up (None).
+        (``fallback``), or gives up (None). ``rng``: successors in a random order instead of
+        the relaxed plan's (a restart that finds another plan).
         """
         node, h = root, self.evaluate(root)
         if h[0] == INF:
@@ -326,7 +328,8 @@ class Searcher:
         while not self.is_goal(node):
             step = None
             for helpful_only in (True, False):
-                step = self._climb(node, h, deadline, helpful_only, max_plateau // 3 if helpful_only else max_plateau)
+                step = self._climb(node, h, deadline, helpful_only,
+                                   max_plateau // 3 if helpful_only else max_plateau, rng)
                 if step is not None:
                     break
             if step is None:  # a wide plateau: best-first search from here, then from the root
@@ -337,7 +340,7 @@ class Searcher:
             node, h = step
         return node
 
-    def _climb(self, start: Node, h0, deadline, helpful_only, limit):
+    def _climb(self, start: Node, h0, deadline, helpful_only, limit, rng=None):
         frontier = [(start, h0)]
         seen = {start.key()}
         while frontier and len(seen) < limit:
@@ -345,6 +348,10 @@ class Searcher:
             for node, h in frontier:
                 # most promising first: the climb stops at the first better child
                 rank = {a: r for r, a in enumerate(h[4])}
+                if rng is not None:
+                    order = list(rank)
+                    rng.shuffle(order)
+                    rank = {a: r for r, a in enumerate(order)}
                 ops = sorted(self.successors(node, set(h[2]) if helpful_only else None),
                              key=lambda op: (-1 if h[3] else len(rank)) if op[0] in ("end", "til")
                              else rank.get(op[1], len(rank) + 1))
@@ -423,6 +430,30 @@ class Searcher:
                 if (op[0] in ("end", "til") and (h[3] or not preferred)) or (op[0] in ("start", "seq") and op[1] in preferred):
                     heapq.heappush(queues[0], entry)
         return None, True
+
+
+RESTARTS = 12  # randomised restarts in a row without a better plan before they stop
+
+
+def _restarts(task, searcher, root, fixed, deadline, patient, offer, improve, best) -> int:
+    """Sequential EHC again and again, the helpful actions tried in a random order: each
+    restart finds another plan, compressed and polished like the first; the best counts
+    (on satellite-simple 4 one went from makespan 109 to 53). Stops after ``RESTARTS``
+    restarts in a row that gain nothing, or when patience or time runs out."""
+    one = Searcher(task, sequential=True, heuristic=searcher.h)
+    rng, n, idle = random.Random(1), 0, 0
+    while idle < RESTARTS and _time.monotonic() < deadline and patient():
+        n += 1
+        goal = one.ehc(root, deadline, fallback=False, rng=rng)
+        if goal is None:
+            idle += 1
+            continue
+        seq, makespan = _finish_seq(task, root, fixed, goal)
+        before = best()
+        offer(makespan, seq, "restart")
+        improve(seq)
+        idle = 0 if best() < before - TOLERANCE else idle + 1
+    return n
 
 
 def sequential_first(task: Task) -> bool:
@@ -729,6 +760,9 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
             offer(makespan, seq, "search")
             improve(seq)
         stats["optimal_in_search_space"] = bool(goal is None and exhausted)
+        if simple and not stats["optimal_in_search_space"]:
+            stats["restarts"] = _restarts(task, searcher, root, fixed, deadline, patient, offer, improve,
+                                          lambda: best[0])
         if polish and not stats["optimal_in_search_space"]:
             # iterated local search: a random neighbour of the best plan, post-optimised
             rng, kicks = random.Random(0), 0
