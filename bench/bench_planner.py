@@ -31,6 +31,11 @@ a disagreement is a missed goal. Goals (exit 1 when one is missed):
 
     python bench/bench_planner.py            # everything (IPC part: up to 2 h)
     python bench/bench_planner.py --quick    # a subset: IPC instances 1-3, 20 s each
+    python bench/bench_planner.py --only-references --reference-cache refs.json  # POPF/OPTIC once
+    python bench/bench_planner.py --only-ipc --reference-cache refs.json        # then reuse them
+
+OPTIC is anytime and uses the whole limit on every instance (2 h for 120 at 60 s):
+the cache keeps reference runs between calls; their plans are checked again each time.
 """
 
 from __future__ import annotations
