@@ -346,3 +346,24 @@ def test_randomised_restarts_find_other_valid_plans(pddl_bench_root):
     n = S._restarts(task, S.Searcher(task), root, fixed, __import__("time").monotonic() + 60, lambda: True,
                     lambda m, seq, how: offered.append((m, how)), lambda seq: None, lambda: 0.0)
     assert n == S.RESTARTS and len(offered) == n and {h for _, h in offered} == {"restart"}
+
+
+def test_searches_stop_at_the_deadline_inside_a_wide_expansion(monkeypatch, pddl_bench_root):
+    from planner.search import search as S
+
+    base = pddl_bench_root / "ipc-2002" / "satellite-time-simple-automatic"
+    task = ground(*load(base / "domain.pddl", base / "instances" / "instance-3.pddl"))
+    root, _ = S._root(task, None)
+    clock = iter(range(10**6))  # every reading of the clock is one second later
+    monkeypatch.setattr(S._time, "monotonic", lambda: float(next(clock)))
+    for sequential in (False, True):
+        one = S.Searcher(task, sequential=sequential)
+        assert len(list(one.successors(root))) > 10
+        h0 = one.evaluate(root)
+        start = S._time.monotonic()
+        no_better = (float("-inf"),) + h0[1:]  # no child ever beats it: the climb tries them all
+        assert one._climb(root, no_better, start + 3, False, 10**6) is None
+        assert one.evaluated <= 4  # not every child of the root
+        one.evaluated = 0
+        assert one.eager(root, S._time.monotonic() + 3) == (None, False)
+        assert one.evaluated <= 4

@@ -364,6 +364,8 @@ class Searcher:
                     if k in seen:
                         continue
                     seen.add(k)
+                    if _time.monotonic() > deadline:  # a node may have thousands of children
+                        return None
                     self.expanded += 1
                     if self.is_goal(child):
                         return child, (0, 0.0, (), False, [])
@@ -417,6 +419,8 @@ class Searcher:
                 k = child.key()
                 if closed.get(k, INF) <= child.time + TOLERANCE:
                     continue
+                if _time.monotonic() > deadline:
+                    return None, False
                 closed[k] = child.time
                 if self.is_goal(child):
                     return child, False
