@@ -194,7 +194,7 @@ def _sequential_first_plan(monkeypatch, task):
     """Make the first search return a known-bad plan: solo a, then solo b (makespan 6.001)."""
     from planner.search import search as S
 
-    def bad_first(self, root, deadline, max_plateau=3000):
+    def bad_first(self, root, deadline, max_plateau=3000, fallback=True):
         node = root
         for x in ("a", "b"):
             node = self.apply(node, ("start", task.action_index[("solo", (x,))].index, 3.0))
@@ -489,3 +489,106 @@ def test_a_regrounded_task_keeps_a_numeric_goal_in_its_own_numbering():
     assert new.goal.test(stored, tuple(values))
     values[c1] = -0.1
     assert not new.goal.test(stored, tuple(values))
+WINDOW = """(define (domain window) (:requirements :durative-actions)
+ (:predicates (open) (done))
+ (:durative-action hold :parameters () :duration (= ?duration 5)
+  :condition (at start (not (open))) :effect (and (at start (open)) (at end (not (open)))))
+ (:durative-action pass :parameters () :duration (= ?duration 1)
+  :condition (over all (open)) :effect (at end (done))))"""
+WINDOW_PROBLEM = "(define (problem p) (:domain window) (:init) (:goal (done)))"
+
+
+def test_which_tasks_are_searched_one_action_at_a_time_first():
+    from planner.search.search import sequential_first
+
+    lock = _task(LOCK, LOCK_PROBLEM)
+    assert sequential_first(lock)  # fixed durations, a lock taken at start and given back at end
+    assert not sequential_first(_task())  # comfort's duration is free
+    # hold's start gives what its end takes back: pass must run inside it
+    assert not sequential_first(_task(WINDOW, WINDOW_PROBLEM))
+
+
+def test_sequential_search_runs_one_action_at_a_time_and_the_plan_is_compressed():
+    from planner.search.search import Searcher, _finish_seq, _root, lazy_gbfs
+
+    task = _task(LOCK, LOCK_PROBLEM)
+    one = Searcher(task, sequential=True)
+    root, fixed = _root(task, None)
+    ops = list(one.successors(root))
+    assert {op[0] for op in ops} == {"seq"}
+    assert all(one.apply(root, op).running == () for op in ops)  # started and ended at once
+    for search in (lambda: one.ehc(root, 1e18), lambda: lazy_gbfs(one, root, 1e18)[0]):
+        goal = search()
+        assert goal is not None and one.is_goal(goal)
+        node = goal
+        while node.parent is not None:  # nothing ever runs beside the last start
+            assert len(node.running) <= 1
+            node = node.parent
+        seq, makespan = _finish_seq(task, root, fixed, goal)
+        assert check(task, seq) is None
+        assert makespan <= goal.time  # compressed: the independent team actions overlap
+    # the pass action only fits inside hold: a sequential search finds nothing, exhaustively
+    window = _task(WINDOW, WINDOW_PROBLEM)
+    root, _ = _root(window, None)
+    assert lazy_gbfs(Searcher(window, sequential=True), root, 1e18) == (None, True)
+
+
+def test_sequential_search_takes_over_when_the_temporal_one_fails(monkeypatch):
+    from planner.search import search as S
+
+    task = _task(LOCK, LOCK_PROBLEM)
+    real = S.Searcher.ehc
+
+    def temporal_fails(self, root, deadline, **kw):
+        return real(self, root, deadline, **kw) if self.sequential else None
+
+    monkeypatch.setattr(S.Searcher, "ehc", temporal_fails)
+    p = plan(task, time_limit=5)
+    assert p.stats["first_search"] == "sequential"
+    assert _valid(task, p) is None
+    # a task that needs concurrency still gets its plan from the temporal search
+    window = _task(WINDOW, WINDOW_PROBLEM)
+    q = plan(window, time_limit=5)
+    assert q.stats["first_search"] == "temporal" and _valid(window, q) is None
+
+
+def test_randomised_restarts_find_other_valid_plans(pddl_bench_root):
+    from planner.search import search as S
+
+    base = pddl_bench_root / "ipc-2002" / "driverlog-time-simple-automatic"
+    task = ground(*load(base / "domain.pddl", base / "instances" / "instance-3.pddl"))
+    root, fixed = S._root(task, None)
+    one = S.Searcher(task, sequential=True)
+    plain = S._finish_seq(task, root, fixed, one.ehc(root, 1e18, fallback=False))[0]
+    rng, found = __import__("random").Random(1), set()
+    for _ in range(4):
+        seq, _ = S._finish_seq(task, root, fixed, one.ehc(root, 1e18, fallback=False, rng=rng))
+        assert check(task, seq) is None
+        found.add(tuple((h.kind, h.action) for h in seq))
+    assert len(found) > 1 or found != {tuple((h.kind, h.action) for h in plain)}
+    # nothing better ever comes: the restarts stop after RESTARTS in a row, each plan offered
+    offered = []
+    n = S._restarts(task, S.Searcher(task), root, fixed, __import__("time").monotonic() + 60, lambda: True,
+                    lambda m, seq, how: offered.append((m, how)), lambda seq: None, lambda: 0.0)
+    assert n == S.RESTARTS and len(offered) == n and {h for _, h in offered} == {"restart"}
+
+
+def test_searches_stop_at_the_deadline_inside_a_wide_expansion(monkeypatch, pddl_bench_root):
+    from planner.search import search as S
+
+    base = pddl_bench_root / "ipc-2002" / "satellite-time-simple-automatic"
+    task = ground(*load(base / "domain.pddl", base / "instances" / "instance-3.pddl"))
+    root, _ = S._root(task, None)
+    clock = iter(range(10**6))  # every reading of the clock is one second later
+    monkeypatch.setattr(S._time, "monotonic", lambda: float(next(clock)))
+    for sequential in (False, True):
+        one = S.Searcher(task, sequential=sequential)
+        assert len(list(one.successors(root))) > 10
+        h0 = one.evaluate(root)
+        start = S._time.monotonic()
+        no_better = (float("-inf"),) + h0[1:]  # no child ever beats it: the climb tries them all
+        assert one._climb(root, no_better, start + 3, False, 10**6) is None
+        assert one.evaluated <= 4  # not every child of the root
+        one.evaluated = 0
+        assert one.eager(root, S._time.monotonic() + 3) == (None, False)
+        assert one.evaluated <= 4
