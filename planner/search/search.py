@@ -69,6 +69,17 @@ class Node:
         return (self.atoms, self.values, running)
 
 
+def _next_queue(queues: tuple[list, list], boost: int, turn: int) -> tuple[int, int, int]:
+    """The dual-queue policy of both best-first searches: the preferred-operator queue (0)
+    and the regular one (1) take turns, and after progress ``boost`` pops favour queue 0;
+    an empty queue gives its turn to the other.  Returns (queue, boost, turn)."""
+    turn += 1
+    use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
+    if not queues[use]:
+        use = 1 - use
+    return use, max(0, boost - 1), turn
+
+
 class Searcher:
     """Search machinery shared by the first-plan and the improving searches."""
 
@@ -403,11 +414,7 @@ class Searcher:
         while queues[0] or queues[1]:
             if _time.monotonic() > deadline:
                 return None, False
-            turn += 1
-            use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
-            if not queues[use]:
-                use = 1 - use
-            boost = max(0, boost - 1)
+            use, boost, turn = _next_queue(queues, boost, turn)
             _, node, h = heapq.heappop(queues[use])
             self.expanded += 1
             preferred = set(h[2])
@@ -503,11 +510,7 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
     while queues[0] or queues[1]:
         if _time.monotonic() > deadline:
             return None, False
-        turn += 1
-        use = 0 if queues[0] and (boost > 0 or turn % 2 == 0) else 1
-        if not queues[use]:
-            use = 1 - use
-        boost = max(0, boost - 1)
+        use, boost, turn = _next_queue(queues, boost, turn)
         _, _, parent, op = heapq.heappop(queues[use])
         node = parent if op is None else searcher.apply(parent, op)
         searcher.generated += 1
