@@ -54,7 +54,9 @@ TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
     "ser.normalize": (["ser/normalize.py"],
                       ["tests/test_normalize.py", "tests/test_runtime.py", SER]),
     "ser.runtime": (["ser/runtime.py"], ["tests/test_runtime.py", SER]),
-    "ser.recognize": (["ser/recognize.py"], ["tests/test_recognize.py", SER]),
+    "ser.recognize": (["ser/recognize.py"],
+                      ["tests/test_recognize.py", SER,  # and the multi-microphone streams:
+                       "tests/test_listen.py::test_multistream_keeps_each_childs_own_utterances_only"]),
     "ser.hookup": (["ser/hookup.py"], ["tests/test_hookup.py", SER]),
     "planner.pddl": (["planner/pddl/*.py"],
                      ["tests/test_pddl_parser.py", "tests/test_ground.py", FEATURES]),

@@ -254,3 +254,42 @@ def test_keep_offset_gives_the_childrens_streams_one_session():
     assert s1 is not None and s1 is s2  # both children's streams pool one session
     with pytest.raises(InputError, match="keep-offset"):
         go(SessionModel(), keep_offset=1.0)
+
+
+class AttributingStream(LoudnessStream):
+    """Like a StreamRecognizer: an utterance its sensor does not accept is never classified."""
+
+    accept = None
+
+    def _kept(self, results):
+        return [r for r in results if self.accept is None or self.accept(r.start, r.end)]
+
+    def push(self, chunk):
+        return self._kept(super().push(chunk))
+
+    def flush(self):
+        return self._kept(super().flush())
+
+
+def test_sensors_sharing_a_crosstalk_arbiter_give_a_leak_to_its_child():
+    # b's microphone hears only a's bursts, 15 dB down and 2 ms late: loud enough for b's
+    # recogniser to find them, but a's, so b classifies none and notes each one
+    from planner.loop import Observation, SensorNote
+    from ser.listen.crosstalk import CrossTalk
+
+    y = session("H.H.H")
+    leak = np.concatenate([np.zeros(32, np.float32), y[:-32]]) * np.float32(10 ** (-15 / 20))
+    ct = CrossTalk()
+    a = SpeechSensor("a", chunks(y), AttributingStream(), crosstalk=ct)
+    b = SpeechSensor("b", chunks(leak), AttributingStream(), crosstalk=ct)
+    out = {"a": [], "b": []}
+    for k in range(1, 200):
+        for s in (a, b):
+            out[s.child] += s.poll(0.1 * k)
+    for s in (a, b):
+        out[s.child] += s.close(20.0)
+    notes = [e for e in out["b"] if isinstance(e, SensorNote)]
+    assert [e for e in out["b"] if isinstance(e, Observation)] == []
+    assert len(notes) == 3 and all(n.kind == "crosstalk" for n in notes)
+    assert b.stats.crosstalk == 3
+    assert len([e for e in out["a"] if isinstance(e, Observation)]) == 3
