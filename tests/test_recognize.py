@@ -60,6 +60,17 @@ def test_file_and_stream_give_the_same_utterances(recognizer, session, tmp_path)
     assert from_file.duration == pytest.approx(len(session) / audio.SR, abs=1e-3)
 
 
+def test_a_speakers_normalizer_carries_over_into_each_file(recognizer, session, tmp_path):
+    path = tmp_path / "session.wav"
+    sf.write(path, session, audio.SR, subtype="FLOAT")
+    speaker = recognizer.model.normalizer()
+    first = recognizer.recognize_file(path, normalizer=speaker)
+    heard = speaker.running.n
+    assert first.utterances and heard > 0  # the file's frames went into the speaker's statistics
+    recognizer.recognize_file(path, normalizer=speaker)
+    assert speaker.running.n == 2 * heard
+
+
 def test_high_arousal_clips_score_higher_than_low(recognizer, corpora_root):
     p = [recognizer.recognize_file(corpora_root / rel, segment="none").utterances[0].p_high
          for rel in CLIPS]

@@ -351,3 +351,24 @@ def test_keep_offset_sessions_and_group_statistics(tmp_path):
     with pytest.raises(ValueError, match="keep_offset"):
         ArousalModel(cfg, {k: np.asarray(v) for k, v in model.w.items()} | {
             "norm.mean": model.stats.mean, "norm.std": model.stats.std})
+
+
+def test_networks_without_a_temperature_are_unscaled():
+    # a model file's config may leave the temperature out: every member's is then 1
+    from ser.runtime import ArousalModel, Networks
+
+    shipped = ArousalModel.load().networks
+    config = {k: v for k, v in shipped.config.items() if k != "temperature"}
+    bare = Networks(config, shipped.w)
+    assert bare.temperatures.tolist() == [1.0] * shipped.members
+
+
+def test_a_setting_set_on_the_model_reaches_the_part_that_uses_it():
+    # --keep-offset sets the model's keep_offset; the Normalisation part must use it
+    from ser.runtime import ArousalModel
+
+    rt = ArousalModel.load()
+    rt.set_keep_offset(0.4)
+    assert rt.normalisation.keep_offset == 0.4
+    assert rt.session() is not None  # the children's streams now share one session
+    assert rt.normalizer(rt.session()).mean_weight == pytest.approx(0.6)
