@@ -74,6 +74,22 @@ def test_stream_converges_to_speaker_stats():
     assert stream.stats().count == pytest.approx(5100)
 
 
+def test_stream_with_a_functional_prior_keeps_the_functionals_it_heard():
+    # the anchor z-normalises utterance functionals with the stream's own statistics of them
+    rng = np.random.default_rng(5)
+    prior = N.Stats(np.zeros(D), np.ones(D), 1000.0)
+    f_prior = N.Stats(np.zeros(5 * D), np.ones(5 * D), 50.0)
+    stream = N.StreamNormalizer(prior, prior_frames=200, functional_prior=f_prior,
+                                functional_prior_count=2.0)
+    utts = [frames(rng, 80, 3.0) for _ in range(6)]
+    for x in utts:
+        stream.push(x)
+    got = stream.stats().functionals
+    heard = np.array([N.functionals(x) for x in utts])
+    want = (heard.sum(axis=0) + 2.0 * f_prior.mean) / (len(utts) + 2.0)  # shrunk by 2 utterances
+    np.testing.assert_allclose(got.mean, want, rtol=1e-6, atol=1e-9)
+
+
 def test_empty_without_prior_raises():
     with pytest.raises(ValueError):
         N.RunningStats(D).stats()
