@@ -140,6 +140,8 @@ FLUENT_HEAD = ("(define (domain d)\n (:requirements :strips :typing :durative-ac
      (7, 58), "'imply' takes two arguments"),
     ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (> (f)) "
      ":effect (p))", (7, 74), "'>' takes two arguments"),
+    ("(:predicates (p))(:functions (f))(:action a :parameters () :precondition (p) "
+     ":effect (increase (f)))", (7, 86), "'increase' takes two arguments"),
 ])
 def test_more_errors_carry_line_and_column(bad, where, words):
     with pytest.raises(PDDLError) as e:
@@ -194,6 +196,17 @@ def test_problem_errors():
         parse_problem(PROBLEM.replace("(:domain social)", "(:domain other)"), "p.pddl", d)
     with pytest.raises(PDDLError, match="p.pddl:4:82: expected a number"):
         parse_problem(PROBLEM.replace("(= (clock) 0)", "(= (clock) zero)"), "p.pddl", d)
+    with pytest.raises(PDDLError, match=r"^p.pddl:4:71: expected \(= \(FLUENT \.\.\.\) NUMBER\)$"):
+        parse_problem(PROBLEM.replace("(= (clock) 0)", "(= (clock))"), "p.pddl", d)
+    with pytest.raises(PDDLError, match="p.pddl:4:74: '\\?duration' outside a durative action"):
+        parse_problem(PROBLEM.replace("(= (clock) 0)", "(= ?duration 0)"), "p.pddl", d)
+
+
+def test_a_problem_without_its_domain_still_reads_its_fluents():
+    p = parse_problem("(define (problem q) (:domain d) (:objects t1) "
+                      "(:init (= (fuel t1) 5) (= budget 2)) (:goal (p)))")
+    assert p.init_fluents == {ast.FluentRef("fuel", ("t1",)): 5.0,
+                              ast.FluentRef("budget", ()): 2.0}
 
 
 def test_all_ipc2002_files_parse(pddl_bench_root):
