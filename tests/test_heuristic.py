@@ -89,6 +89,30 @@ def test_goal_state_costs_nothing_and_dead_ends_cost_infinity():
     assert RelaxedPlanHeuristic(locked)(locked.init_atoms, locked.init_values, [])[:2] == (INF, INF)
 
 
+ASSIGN = """(define (domain dial) (:requirements :numeric-fluents)
+ (:predicates (open)) (:functions (dial))
+ (:action set :parameters () :precondition (not (open)) :effect (assign (dial) 5))
+ (:action unlock :parameters () :precondition (>= (dial) THRESHOLD) :effect (open)))"""
+
+
+@pytest.mark.parametrize("threshold, reachable", [(5, True), (10, False)])
+def test_an_assign_reaches_its_value_and_no_further(threshold, reachable):
+    # set puts the dial at 5, however often it runs: a lock at 10 is a dead end
+    task = _ground(ASSIGN.replace("THRESHOLD", str(threshold)),
+                   "(define (problem p) (:domain dial) (:init (= (dial) 0)) (:goal (open)))")
+    h = RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])
+    assert (h[0] < INF) == reachable
+    if reachable:
+        assert h[0] == 2.0  # set, then unlock
+
+
+def test_a_decrease_never_lifts_a_fluent():
+    # drain takes 3 from a tank of 5 as often as it likes: the tank never reaches 10
+    dom = ASSIGN.replace("(assign (dial) 5)", "(decrease (dial) 3)").replace("THRESHOLD", "10")
+    task = _ground(dom, "(define (problem p) (:domain dial) (:init (= (dial) 5)) (:goal (open)))")
+    assert RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])[0] == INF
+
+
 def test_over_all_conditions_and_end_effects_chain_in_time():
     task = _ground(WATCH, WATCH_PROBLEM)
     h_ff, h_time, preferred, _, relaxed = RelaxedPlanHeuristic(task)(

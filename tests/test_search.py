@@ -313,6 +313,20 @@ def test_candidate_durations_reach_a_threshold_on_two_fluents_exactly(reserve, d
     assert Searcher(task).durations(charge, task.init_values) == durations
 
 
+def test_a_condition_linear_in_one_fluent_gives_that_fluent_its_threshold():
+    # go needs 3 * battery - 60 >= 0: battery 20 is the value worth reaching exactly,
+    # so charging 2/s from 0 for 10 s is a candidate duration beside the bounds
+    from planner.search.search import Searcher
+
+    domain = CHARGE.replace("(>= (+ (battery) (reserve)) 30)", "(>= (- (* 3 (battery)) 60) 0)")
+    task = _task(domain, "(define (problem p) (:domain charge)"
+                         " (:init (= (battery) 0) (= (reserve) 0)) (:goal (gone)))")
+    searcher = Searcher(task)
+    battery = task.fluent_index[("battery",)]
+    assert searcher.targets[battery] == {(20.0, False)}
+    assert searcher.durations(task.action_index[("charge", ())], task.init_values) == [1.0, 10.0, 50.0]
+
+
 def test_an_at_end_duration_bound_limits_the_candidate_durations_and_the_checker():
     # cook soup takes >= 8 (at start) and <= the patience read at its end (6; 9 after a joke)
     from planner.search.search import Searcher
