@@ -55,7 +55,10 @@ TESTS_FOR: dict[str, tuple[list[str], list[str]]] = {
                       ["tests/test_normalize.py", "tests/test_runtime.py", SER]),
     "ser.runtime": (["ser/runtime.py"], ["tests/test_runtime.py", SER]),
     "ser.recognize": (["ser/recognize.py"],
-                      ["tests/test_recognize.py", SER,  # and the multi-microphone streams:
+                      ["tests/test_recognize.py", SER,
+                       # the stream options, and the multi-microphone streams:
+                       "tests/test_pitch_rank.py::"
+                       "test_stream_fuses_the_rank_at_its_weight_and_answers_with_the_members_named",
                        "tests/test_listen.py::test_multistream_keeps_each_childs_own_utterances_only"]),
     "ser.hookup": (["ser/hookup.py"], ["tests/test_hookup.py", SER]),
     "planner.pddl": (["planner/pddl/*.py"],

@@ -61,7 +61,7 @@ def test_stream_fuses_the_rank_at_its_weight_and_answers_with_the_members_named(
     clips = [(0.3 * np.sin(2 * np.pi * f * t) + rng.normal(0, 0.01, len(t))).astype(np.float32)
              for f in (180, 240, 150, 300, 200, 260, 170, 220, 190, 280)]
     plain, fused, filed = Recognizer(), Recognizer(), Recognizer()
-    fused.model = _model(f0_rank_weight=0.4, f0_rank_prior=2.0)
+    fused.model = _model(f0_rank_weight=0.4)  # the prior left at its default: 2 utterances
     filed.model = _model(stream_answer="file")
     streams = [r.stream() for r in (plain, fused, filed)]
     got = np.array([[s.classify(y, 0.0).p_high for y in clips] for s in streams])
