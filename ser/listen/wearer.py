@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ser.errors import InputError
+from ser.errors import InputError, npz_problem
 from ser.listen.levels import NAMES
 
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "assets" / "wearer_gate.npz"
@@ -87,7 +87,7 @@ class WearerGate:
         try:
             z = np.load(p, allow_pickle=False)
         except (OSError, ValueError) as exc:
-            raise InputError(p, f"not a wearer-gate file ({type(exc).__name__})") from None
+            raise InputError(p, f"not a wearer-gate file: {npz_problem(exc)}") from None
         with z:
             try:
                 names = tuple(str(s) for s in z["feature_names"])
