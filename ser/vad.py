@@ -14,7 +14,8 @@ Design (the recipe, data and measurements are in ``recipes/vad/README.md``):
   recording's recent peak and mean level.  Features are relative to these,
   so the detector adapts to each recording's noise level and colour (white,
   pink, fans, motors) within about two seconds, and absolute level does not
-  matter.
+  matter: even the silence floor added before the logs is relative, -140 dB
+  per bin below the loudest frame so far, so a gain change moves no decision.
 * **Features** (``FEATURE_NAMES``, 34): per-band a-posteriori SNR (log
   energy minus floor) and the same for the speech band; the frame's level
   below the recent peak and above the recent mean (clean speech is judged
@@ -117,8 +118,12 @@ _VOICE_BANDS = _band_index(2000.0)  # bands below 2 kHz carry the harmonics
 _VOICE_FFT = 128  # autocorrelation of the 0-2 kHz spectrum: lags at 4 kHz resolution
 _LAGS = (8, 50)  # 2 ms .. 12.5 ms at 0.25 ms: 80-500 Hz, children included
 _WIN = np.hanning(WINDOW + 1)[:WINDOW].astype(np.float32)
-_EPS_BIN = np.float32(1e-10)  # about -123 dBFS white noise per bin: digital silence
-_EPS_BAND = (_EPS_BIN * _BAND_BINS).astype(np.float32)
+# The silence floor added to every bin's power before the log: relative to the loudest
+# frame heard so far (its power summed over the bands), so that a gain change moves it
+# with the signal and no decision changes; 1e-30 only guards log(0) before any sound.
+_EPS_REL = np.float32(1e-14)  # -140 dB per bin below the loudest frame: digital silence
+_EPS_MIN = np.float32(1e-30)
+_BAND_BINS32 = _BAND_BINS.astype(np.float32)
 _DCT = (np.cos(np.pi / N_BANDS * (np.arange(N_BANDS)[None, :] + 0.5)
                * np.arange(1, N_CEPS + 1)[:, None]).T * np.sqrt(2.0 / N_BANDS)).astype(np.float32)
 _ROW_BLOCK = 256
@@ -189,6 +194,7 @@ class FeatureStream:
         self._peak_hist = np.full((self.long_frames - 1, 1), np.inf, dtype=np.float32)
         self._csum = np.zeros(0, dtype=np.float64)  # running sums of the last long_frames frames
         self._csum_last = 0.0
+        self._loudest = np.float32(0.0)  # the loudest frame's power so far (the floor's scale)
         self.frames_done = 0
         self.samples_seen = 0
 
@@ -226,7 +232,10 @@ class FeatureStream:
         sq *= sq
         # band power: sum of re^2 + im^2 over the band's bins, plus the silence floor
         bands = np.add.reduceat(sq, 2 * _EDGES[:-1], axis=1)[:, :N_BANDS]
-        bands += _EPS_BAND
+        loudest = np.maximum.accumulate(np.maximum(bands.sum(axis=1), self._loudest))
+        self._loudest = loudest[-1]
+        eps_bin = np.maximum(loudest * _EPS_REL, _EPS_MIN)[:, None]  # (n, 1)
+        bands += eps_bin * _BAND_BINS32
         logb = np.log(bands)
         speech = np.log(bands[:, _SPEECH_BANDS[0]:_SPEECH_BANDS[1]].sum(axis=1, keepdims=True))
         logb = np.concatenate([logb, speech], axis=1)  # (n, bands + 1)
@@ -288,7 +297,7 @@ class FeatureStream:
                                _BAND_BINS[:_VOICE_BANDS], axis=1)
         white = np.zeros((n, _VOICE_FFT // 2 + 1), dtype=np.float32)
         power = sq[:, 2 * lo:2 * hi:2] + sq[:, 2 * lo + 1:2 * hi:2]
-        power += _EPS_BIN
+        power += eps_bin
         white[:, lo:hi] = np.maximum(power / floor_bins - 1.0, 0.0)
         ac = np.fft.irfft(white, n=_VOICE_FFT, axis=1)[:, :_LAGS[1] + 1] * _lag_weight()
         voicing = ac[:, _LAGS[0]:].max(axis=1) / np.maximum(ac[:, 0], 1e-6)

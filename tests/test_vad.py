@@ -67,10 +67,14 @@ def test_noisy_speech_frame_f1(model, session, kind, snr, floor):
     assert f1(d, session.labels[:len(d)]) > floor
 
 
-def test_level_does_not_matter(model, session):
-    d_loud = model.decide(session.y * 2.0)
-    d_quiet = model.decide(session.y * 0.1)  # its floor stays above the -123 dBFS eps
-    assert np.mean(d_loud != d_quiet) < 0.02
+@pytest.mark.parametrize("gain_db", [-30.0, -12.0, 30.0])
+def test_gain_changes_no_decision(model, session, gain_db):
+    """A quiet room (pink noise 45 dB down) at -30 .. +30 dB: every decision the same,
+    even where the quietest bins fall below any fixed silence floor."""
+    y = vt.mix(session, vt.pink(len(session.y), np.random.default_rng(3)), 45.0)
+    d = model.decide(y)
+    assert 0.2 < d.mean() < 0.8
+    assert np.array_equal(model.decide(y * np.float32(10 ** (gain_db / 20))), d)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
