@@ -4,10 +4,8 @@ Shared by ``bench/bench_wearer.py`` (which reports) and the tuning of the
 wearer gate, so both use one definition of ground truth and one speaker split:
 
 * **Wearer.** One speaker's utterance files with 0.2-3 s pauses (``vad_testset.
-  build_session``), about 200 s; ground truth from the clean signal, per file
-  (:func:`wearer_labels`: like the VAD bench's, but a file with no silence of
-  its own, such as EmoDB's trimmed clips, does not count its own quiet speech
-  as the floor).
+  build_session``), about 200 s; ground truth from the clean signal, per file,
+  as the VAD's (``vad_testset.energy_labels``).
 * **Background talkers.** Speakers of the *other* corpora, never the wearer's,
   two to three at once (training rooms also draw from the wearer's corpus).  ``continuous``: each talker's files follow one another
   with their silences cut (no pause anywhere); ``intermittent``: each talker
@@ -42,16 +40,6 @@ TUNE = ([("ravdess", a) for a in range(8, 13)] + [("emodb", s) for s in ("03", "
 REPORT = ([("ravdess", a) for a in range(13, 25)]
           + [("emodb", s) for s in ("11", "12", "13", "14", "15", "16")]
           + [("emovo", s) for s in ("f2", "f3", "m2", "m3")])
-
-
-def wearer_labels(y: np.ndarray) -> np.ndarray:
-    """Speech frames of one clean file: within 35 dB of its loudest frame and 12 dB
-    above its floor, the floor being its 10th percentile but at most 45 dB under the
-    peak (a file that is speech throughout has no floor of its own)."""
-    e = vt.frame_energy_db(y)
-    floor = min(np.percentile(e, 10), e.max() - 45.0)
-    thr = max(e.max() - vt.LABEL_RANGE_DB, floor + vt.LABEL_ABOVE_FLOOR_DB)
-    return vt._close_gaps(e > thr, max_gap=2, min_run=2)
 
 
 def speaker_files(root: Path, corpus: str, spk) -> list[Path]:
@@ -129,7 +117,7 @@ def wearer_session(root: Path, corpus: str, spk, rng: np.random.Generator,
     # about `seconds` of speech and pauses: files average their length + the mean pause
     mean_len = np.mean([audio.info(f).duration for f in files[:10]]) + np.mean(gaps)
     k = max(5, min(len(files), int(seconds / mean_len)))
-    return vt.build_session(files[:k], rng, gaps, labeller=wearer_labels)
+    return vt.build_session(files[:k], rng, gaps)
 
 
 def _pools(root: Path, partition, wearer: tuple, other_corpora: bool) -> list[list[Path]]:

@@ -8,7 +8,8 @@ Shared by the benchmark (``bench/bench_vad.py``) and the training recipe
 * Ground truth comes from the clean signal, per file: a frame is speech when
   its energy is within ``LABEL_RANGE_DB`` of the file's loudest frame and at
   least ``LABEL_ABOVE_FLOOR_DB`` above the file's quiet floor (10th
-  percentile); gaps of up to 2 frames are closed (stop closures are speech)
+  percentile, but at most ``LABEL_FLOOR_DB`` under the loudest frame: a file
+  with no silence of its own does not count its quiet speech as floor); gaps of up to 2 frames are closed (stop closures are speech)
   and single-frame blips removed.
 * Noise is scaled to an SNR over the speech frames (active speech level vs
   mean noise power).  Noises: white, pink (1/f), brown (1/f^2), babble
@@ -31,6 +32,7 @@ from ser import audio
 FRAME = 320
 LABEL_RANGE_DB = 35.0
 LABEL_ABOVE_FLOOR_DB = 12.0
+LABEL_FLOOR_DB = 45.0
 
 
 def data_root() -> Path:
@@ -77,9 +79,14 @@ def _close_gaps(lab: np.ndarray, max_gap: int, min_run: int) -> np.ndarray:
 
 
 def energy_labels(y: np.ndarray) -> np.ndarray:
-    """Ground-truth speech frames of one clean utterance file."""
+    """Ground-truth speech frames of one clean utterance file.
+
+    The floor is the file's 10th percentile but at most ``LABEL_FLOOR_DB`` under
+    its loudest frame: a file that is speech throughout (EmoDB's trimmed clips)
+    has no silence of its own, and its quiet speech is not its floor."""
     e = frame_energy_db(y)
-    thr = max(e.max() - LABEL_RANGE_DB, np.percentile(e, 10) + LABEL_ABOVE_FLOOR_DB)
+    floor = min(np.percentile(e, 10), e.max() - LABEL_FLOOR_DB)
+    thr = max(e.max() - LABEL_RANGE_DB, floor + LABEL_ABOVE_FLOOR_DB)
     return _close_gaps(e > thr, max_gap=2, min_run=2)
 
 
@@ -100,16 +107,14 @@ def _padded(y: np.ndarray) -> np.ndarray:
 
 
 def build_session(files: list[Path], rng: np.random.Generator,
-                  gap_range: tuple[float, float] = (0.2, 3.0), lead: float = 1.0,
-                  labeller=None) -> Session:
+                  gap_range: tuple[float, float] = (0.2, 3.0), lead: float = 1.0) -> Session:
     """Concatenate files with random silences; labels per file from its clean energy
-    (``labeller``, default :func:`energy_labels`)."""
-    labeller = labeller or energy_labels
+    (:func:`energy_labels`)."""
     ys, labs = [np.zeros(int(lead * 50) * FRAME, np.float32)], [np.zeros(int(lead * 50), bool)]
     for f in files:
         y = _padded(audio.load(f))
         ys.append(y)
-        labs.append(labeller(y))
+        labs.append(energy_labels(y))
         g = int(round(rng.uniform(*gap_range) * 50))
         ys.append(np.zeros(g * FRAME, np.float32))
         labs.append(np.zeros(g, bool))
