@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ser.normalize import _quantiles
 from ser.vad import FRAME, _sliding_min
 
 NAMES = ("s3_over_floor10", "s3_over_floor3", "s3_under_loud", "s3_over_median",
@@ -186,11 +185,21 @@ def _percentiles(hist_s: np.ndarray, hist_d: np.ndarray, end: int) -> tuple:
     """Loud, median and low levels from the frames before index ``end`` of the history."""
     s, d = hist_s[max(0, end - _LOUD_BLOCKS * _BLOCK):end], hist_d[
         max(0, end - _LOUD_BLOCKS * _BLOCK):end]
-    def pct(a: np.ndarray, q: float) -> float:  # np.percentile's linear rule, one sort
-        return float(_quantiles(a[:, None], (q,))[0]) if len(a) >= _MIN_FOR_PCT else np.nan
+    def pct(a: np.ndarray, q: float) -> float:
+        return _quantile(a, q) if len(a) >= _MIN_FOR_PCT else np.nan
 
     s10, d10 = s[-_MID_BLOCKS * _BLOCK:], d[-_MID_BLOCKS * _BLOCK:]
     return pct(s[d], 0.9), pct(s10, 0.5), pct(s10[d10], 0.2)
+
+
+def _quantile(a: np.ndarray, q: float) -> float:
+    """``np.percentile(a, 100 * q)`` (linear rule) from a partial sort of the two
+    order statistics it needs: the same value, a few times cheaper than a sort."""
+    pos = q * (len(a) - 1)
+    lo = int(np.floor(pos))
+    hi = min(lo + 1, len(a) - 1)
+    part = np.partition(a, (lo, hi))
+    return float(part[lo] + (pos - lo) * (part[hi] - part[lo]))
 
 
 def descriptors(y: np.ndarray, decisions: np.ndarray) -> np.ndarray:
