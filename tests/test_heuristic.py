@@ -201,3 +201,63 @@ def test_a_running_scale_down_leaves_its_value_behind_for_the_relaxation():
     assert h(task.init_atoms, task.init_values, [])[:2] == (2.0, 2.0)
     got = h(task.init_atoms, task.init_values, [(2.0, halve, 2.0)], 0.0)
     assert got[:2] == (1.0, 2.0) and _names(task, got[4]) == ["finish "]
+
+
+PUMP = """(define (domain pump) (:requirements :fluents :conditional-effects)
+ (:predicates (done) (noisy)) (:functions (level) (noise))
+ (:action hush :parameters () :precondition (noisy) :effect (not (noisy)))
+ (:action pump :parameters () :precondition (not (done))
+  :effect (and (increase (level) 1) (when (noisy) (increase (noise) 1))))
+ (:action finish :parameters () :precondition (>= (level) 2) :effect (done)))"""
+
+
+def test_a_conditional_numeric_effect_adds_to_the_plain_ones():
+    # pump raises the level by 1 whatever happens, and the noise too while noisy: two
+    # pumps reach level 2, then finish (3 actions); the conditional part hides nothing
+    task = _ground(PUMP, "(define (problem p) (:domain pump)"
+                         " (:init (noisy) (= (level) 0) (= (noise) 0)) (:goal (done)))")
+    pump = task.action_index[("pump", ())]
+    assert pump.start.effect.num and pump.start.effect.conditional  # both kinds, as written
+    got = RelaxedPlanHeuristic(task)(task.init_atoms, task.init_values, [])
+    assert got[0] == 3.0 and _names(task, got[4]) == ["pump ", "finish "]
+
+
+SHARE2 = """(define (domain share) (:requirements :fluents)
+ (:predicates (a-done) (b-done)) (:functions (calm) (need))
+ (:action a :parameters () :precondition (>= (- (calm) (need)) 0)
+  :effect (and (a-done) (decrease (calm) 1)))
+ (:action b :parameters () :precondition (>= (- (calm) (need)) 0) :effect (b-done))
+ (:action raise :parameters () :precondition (b-done) :effect (increase (need) 1)))"""
+
+
+def test_threats_are_counted_on_conditions_of_one_fluent_only():
+    # as SHARE, but the condition reads two fluents (calm - need >= 0): not linear in one
+    # fluent, so a's harm to it is left to the search; h is the two actions alone
+    task = _ground(SHARE2, "(define (problem p) (:domain share) (:init (= (calm) 0.5) (= (need) -0.5))"
+                           " (:goal (and (a-done) (b-done))))")
+    h = RelaxedPlanHeuristic(task)
+    assert h.lin == {}
+    got = h(task.init_atoms, task.init_values, [])
+    assert got[0] == 2.0 and sorted(_names(task, got[4])) == ["a ", "b "]
+
+
+VISIT = """(define (domain visit) (:requirements :strips)
+ (:predicates (free) (ready) (todo ?x) (seen ?x))
+ (:action visit :parameters (?x) :precondition (and (free) (ready) (todo ?x))
+  :effect (and (seen ?x) (not (todo ?x))))
+ (:action rest :parameters () :precondition (free) :effect (and (not (free)) (not (ready)))))"""
+
+
+@pytest.mark.parametrize("n, grouped", [(15, False), (16, True)])
+def test_preconditions_shared_by_sixteen_actions_are_counted_as_one_fact(n, grouped):
+    # n visits all need (free) and (ready); rest needs (free) too. A precondition of at least
+    # 16 actions (and a quarter of them) is common; two common ones of an action form one
+    # group fact. The relaxed plan is the same either way: one visit per object.
+    objs = " ".join(f"o{i}" for i in range(n))
+    task = _ground(VISIT, f"(define (problem p) (:domain visit) (:objects {objs})"
+                          f" (:init (free) (ready) {' '.join(f'(todo o{i})' for i in range(n))})"
+                          f" (:goal (and {' '.join(f'(seen o{i})' for i in range(n))})))")
+    h = RelaxedPlanHeuristic(task)
+    both = frozenset({task.atom_index[("free",)], task.atom_index[("ready",)]})
+    assert h.groups == ([both] if grouped else [])
+    assert h(task.init_atoms, task.init_values, [])[:2] == (float(n), 0.0)

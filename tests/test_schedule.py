@@ -59,6 +59,7 @@ def test_check_names_what_is_wrong(lock):
     cases = [
         (_run(task, ("solo", "a", 0.0, 3.0), ("solo", "b", 3.0, 3.0)), "interferes with"),
         (_run(task, ("solo", "a", 0.0, 2.0), ("team", "b", 0.0, 4.0)), "duration 2.0 outside [3.0, 3.0]"),
+        (_run(task, ("solo", "a", 0.0, 3.5), ("team", "b", 0.0, 4.0)), "duration 3.5 outside [3.0, 3.0]"),
         ([Happening("start", sa, 0.0, 3.0), Happening("end", sa, 3.5, 3.0)]
          + _run(task, ("team", "b", 0.0, 4.0)), "not at its start + duration"),
         (_run(task, ("solo", "a", 0.0, 3.0)), "goal not reached"),

@@ -606,3 +606,67 @@ def test_searches_stop_at_the_deadline_inside_a_wide_expansion(monkeypatch, pddl
         one.evaluated = 0
         assert one.eager(root, S._time.monotonic() + 3) == (None, False)
         assert one.evaluated <= 4
+
+
+def test_a_running_action_the_domain_lacks_is_named_in_the_error():
+    from planner.search.search import regrounded
+
+    task = _task()
+    state = State(5.0, frozenset({("robot_at", "kenny", "home"), ("free", "kenny"), ("box_at", "boxw"),
+                                  ("not_busy",)}),
+                  {("pleasure", "c1"): 0.3, ("pleasure", "c2"): 0.3},
+                  (Running("dance", ("kenny",), 4.0, 3.0),))
+    with pytest.raises(ValueError, match=r"^running action \(dance kenny\) is not in the domain$"):
+        regrounded(task, state)
+
+
+def test_a_goal_formula_is_renumbered_part_by_part():
+    from types import SimpleNamespace
+
+    from planner.search.search import _remap_formula
+
+    old = SimpleNamespace(atoms=[("p",), ("q",), ("r",)])
+    new = SimpleNamespace(atom_index={("q",): 0, ("p",): 1})  # r is gone
+    f = ("or", ("a", 0), ("and", ("na", 1), ("a", 2)), ("n", (">=", ("f", 0))), ("na", 2))
+    assert _remap_formula(f, old, new, {0: 3}) == (
+        "or", ("a", 1), ("and", ("na", 0), ("F",)), ("n", (">=", ("f", 3))), ("T",))
+    assert _remap_formula(None, old, new, {}) is None
+
+
+@pytest.mark.parametrize("polish, checks, kicks", [(None, 1, 0), (True, 1, 0), (False, 0, None)])
+def test_polishing_follows_anytime_unless_told(polish, checks, kicks):
+    # patience 0: no bounded restart and no kick runs, but the first plan is polished (one
+    # check of it) and the kicks are counted exactly when polishing is on
+    task = _task(LOCK, LOCK_PROBLEM)
+    p = plan(task, time_limit=5, anytime=True, patience=0.0, polish=polish)
+    assert p.stats["postopt_checks"] == checks
+    assert p.stats.get("kicks") == kicks
+    assert not p.stats["optimal_in_search_space"]
+    assert _valid(task, p) is None
+
+
+def test_bounded_restarts_alone_improve_a_known_bad_first_plan_and_prove_the_bound(monkeypatch):
+    # no polishing: each greedy restart must end before the last plan (EPSILON earlier);
+    # after 4.0 (a solo beside a team) no plan ends earlier, and the search space says so
+    d = parse_domain(LOCK, "lock.pddl")
+    task = ground(d, parse_problem(LOCK_PROBLEM, "p.pddl", d))
+    _sequential_first_plan(monkeypatch, task)
+    seen = []
+    best = plan(task, time_limit=30, anytime=True, polish=False, patience=10.0, on_plan=seen.append)
+    assert [round(p.makespan, 6) for p in seen] == [6.001, 4.0]
+    assert best.stats["optimal_in_search_space"] and best.stats["rounds"] == 2
+    assert {p.stats["found_by"] for p in seen} == {"search"}
+    assert best.stats["postopt_checks"] == 0
+    assert _valid(task, best) is None
+
+
+def test_a_plan_shorter_by_no_more_than_the_tolerance_does_not_replace_the_best():
+    # the incumbent ends at 4.000000001; the search's first plan at 4.0, exactly TOLERANCE
+    # (1e-9) earlier: no improvement, so the incumbent stays and on_plan hears of it alone
+    task = _task(LOCK, LOCK_PROBLEM)
+    incumbent = parse_ipc("0.000: (solo a) [3.000]\n0.000: (team b) [4.000000001]\n")
+    seen = []
+    p = plan(task, 5, incumbent=incumbent, on_plan=seen.append)
+    assert p.stats["found_by"] == "incumbent" and p.stats["first_search"] == "temporal"
+    assert len(seen) == 1 and seen[0] is p
+    assert [s.duration for s in p.steps] == [3.0, 4.000000001]
