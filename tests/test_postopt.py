@@ -350,3 +350,26 @@ def test_a_role_is_transferred_only_to_an_action_whose_change_grows_with_its_dur
     text = "0.000: (pat c1) [5.000]\n5.001: (soothe c1) [10.000]\n"
     assert validate(d, p, text).valid
     assert polisher.transfer(polisher.draft(_seq(task, text)), 15.001, time.monotonic() + 60.0) is None
+
+
+# cheer's gain grows with the square of its duration: 0.001 * d^2
+QUAD = DOMAIN.replace("(increase (pleasure ?c) (* ?duration 0.02))",
+                      "(increase (pleasure ?c) (* 0.001 (* ?duration ?duration)))")
+
+
+def test_a_shrink_cuts_again_from_its_first_cut_where_the_effect_is_not_linear():
+    # store needs pleasure >= 0, -0.05 after the move. The first pass reads the slope at
+    # 30 s (0.059/s, the last second's gain) and cuts to 15.594 s; the second reads it
+    # there (0.030188/s, margin 0.193173) and cuts to 9.196 s: one shrink, two checks
+    assert QUAD != DOMAIN
+    d = parse_domain(QUAD, "d")
+    p = parse_problem(PROBLEM, "p", d)
+    task = ground(d, p)
+    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
+            "40.002: (store kenny t1 w1) [5.000]\n")
+    assert validate(d, p, text).valid
+    polisher = Polisher(task, task.init_atoms, task.init_values)
+    _, (makespan, seq) = polisher.shrink(polisher.draft(_seq(task, text)), 45.002,
+                                         time.monotonic() + 60.0)
+    assert _steps(task, seq) == [("move", 10.0), ("cheer", 9.196), ("store", 5.0)]
+    assert abs(makespan - 24.198) < 1e-6 and polisher.checks == 2

@@ -670,3 +670,65 @@ def test_a_plan_shorter_by_no_more_than_the_tolerance_does_not_replace_the_best(
     assert p.stats["found_by"] == "incumbent" and p.stats["first_search"] == "temporal"
     assert len(seen) == 1 and seen[0] is p
     assert [s.duration for s in p.steps] == [3.0, 4.000000001]
+
+
+SWITCHES = """(define (domain switches) (:requirements :strips :negative-preconditions)
+ (:predicates (on ?s))
+ (:action flip :parameters (?s) :precondition (not (on ?s)) :effect (on ?s)))"""
+
+
+def test_the_climb_expands_a_plateau_layer_in_the_order_of_h_ff():
+    # h is stubbed: the first layer is a plateau (s0: h_ff 5 but a long relaxed time, s1 and
+    # s2 worse by h_ff, sooner by time); the second layer's first better child comes from the
+    # node with the least h_ff, s0, not from s1 (the least time)
+    import time
+
+    from planner.search import search as S
+
+    task = _task(SWITCHES, "(define (problem p) (:domain switches) (:objects s0 s1 s2) (:init)"
+                           " (:goal (and (on s0) (on s1) (on s2))))")
+    on = {task.atom_index[("on", s)]: s for s in ("s0", "s1", "s2")}
+    layer1 = {"s0": (5, 9.0), "s1": (6, 1.0), "s2": (7, 5.0)}
+
+    def stub(node):
+        names = sorted(on[p] for p in node.atoms)
+        if not names:
+            h = (5, 3.0)
+        elif len(names) == 1:
+            h = layer1[names[0]]
+        else:
+            h = (4, 0.0) if "s2" in names else (5, 0.0)
+        return (*h, (), False, [])
+
+    searcher = S.Searcher(task)
+    searcher.evaluate = stub
+    root = S._root(task, None)[0]
+    child, h = searcher._climb(root, stub(root), time.monotonic() + 600, False, 1000)
+    assert sorted(on[p] for p in child.atoms) == ["s0", "s2"] and h[0] == 4
+
+
+def test_every_polish_of_an_anytime_plan_keeps_to_the_patience_given(monkeypatch):
+    # the first plan's polish and each kicked neighbour's: all stop after `patience` seconds
+    # without a gain (here the search space is not exhausted, so the kicks run)
+    from planner.search.postopt import Polisher
+
+    calls = []
+    improve, kick = Polisher.improve, Polisher.kick
+
+    def spy_improve(self, seq, deadline, on_better=None, patience=None):
+        calls.append(("improve", patience))
+        return improve(self, seq, deadline, on_better, patience)
+
+    def spy_kick(self, seq, rng):
+        got = kick(self, seq, rng)
+        calls.append(("kick", got is not None))
+        return got
+
+    monkeypatch.setattr(Polisher, "improve", spy_improve)
+    monkeypatch.setattr(Polisher, "kick", spy_kick)
+    task = _task()
+    p = plan(task, time_limit=10, anytime=True, patience=0.6)
+    assert not p.stats["optimal_in_search_space"] and p.stats["kicks"] >= 1
+    assert ("kick", True) in calls
+    assert {x for kind, x in calls if kind == "improve"} == {0.6}
+    assert _valid(task, p) is None
