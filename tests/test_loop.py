@@ -843,3 +843,24 @@ def test_safe_steps_judge_conditions_on_the_duration_and_the_over_all_after_the_
                                      safe_actions=("drive",), safe_duration=2.0)
         got = model.safe_steps(model.initial_state(), 1.0)
         assert [(s.label, s.duration) for s in got] == offered
+
+
+def test_a_sensors_note_is_logged_at_its_own_time_and_changes_nothing():
+    from planner.loop import SensorNote
+
+    note = SensorNote(2.5, "c1", "crosstalk", {"mic": "c1", "owner": "c2", "share": 0.75})
+    sensor = ScriptedSensor("c1", [note], end=3.0)
+    loop, log, summary = run(ToyModel(), [sensor])
+    assert types(log, "crosstalk") == [
+        {"t": 2.5, "type": "crosstalk", "child": "c1", "mic": "c1", "owner": "c2", "share": 0.75}]
+    assert summary["replans"] == {"initial": 1} and summary["completed"]
+
+
+@pytest.mark.parametrize("timing", [False, True])
+def test_compute_times_are_logged_only_when_asked_for(timing):
+    # the planner's compute time differs run to run: only a timing log carries it
+    log = EventLog(timing=timing)
+    summary = Loop(ToyModel(), SimClock(), log).run()
+    replans = types(log, "replan")
+    assert replans and all(("compute_ms" in e) == timing for e in replans)
+    assert summary["completed"]

@@ -217,3 +217,8 @@ def test_all_ipc2002_files_parse(pddl_bench_root):
             d, p = load(folder / "domain.pddl", folder / "instances" / f"instance-{i}.pddl")
             assert d.actions and p.goal and p.objects
             assert all(isinstance(a, ast.DurativeAction) for a in d.actions)
+
+
+def test_a_closing_parenthesis_too_many_is_named_where_it_stands():
+    with pytest.raises(PDDLError, match=r"^d.pddl:1:20: unbalanced '\)'$"):
+        parse_domain("(define (domain d)))", "d.pddl")

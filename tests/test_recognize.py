@@ -135,3 +135,22 @@ def test_speech_that_never_pauses_is_classified_as_it_comes(corpora_root):
     assert all(b.start >= a.end - 1e-6 for a, b in zip(results, results[1:]))
     again = rec.recognize_array(y).utterances
     assert [(u.start, u.end) for u in again] == [(u.start, u.end) for u in results]
+
+
+def test_an_open_utterance_gives_its_window_as_soon_as_its_speech_fills_it(corpora_root):
+    # the open utterance's speech reaches exactly one window (50 frames of 20 ms = 1 s):
+    # that window is classified now, not one frame later; the next one waits until it is full
+    from types import SimpleNamespace
+
+    rec = Recognizer.from_pretrained(max_utterance=1.0)
+    y = audio.load(corpora_root / CLIPS[1])[:2 * audio.SR]
+    stream = rec.stream()
+    stream._buffer, stream._buffer_start = y.copy(), 0
+    stream.segmenter = SimpleNamespace(open_start_frame=0, open_end_frame=50)
+    got = stream._classify_long_open()
+    assert [(u.start, u.end) for u in got] == [(0.0, 1.0)]
+    assert got[0].p_high == pytest.approx(rec.stream().classify(y[:audio.SR], 0.0).p_high, abs=1e-6)
+    stream.segmenter = SimpleNamespace(open_start_frame=0, open_end_frame=99)
+    assert stream._classify_long_open() == []  # 0.98 s more speech: not yet a window
+    stream.segmenter = SimpleNamespace(open_start_frame=0, open_end_frame=100)
+    assert [(u.start, u.end) for u in stream._classify_long_open()] == [(1.0, 2.0)]

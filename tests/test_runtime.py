@@ -372,3 +372,22 @@ def test_a_setting_set_on_the_model_reaches_the_part_that_uses_it():
     assert rt.normalisation.keep_offset == 0.4
     assert rt.session() is not None  # the children's streams now share one session
     assert rt.normalizer(rt.session()).mean_weight == pytest.approx(0.6)
+
+
+def test_a_delegated_setting_reads_and_sets_the_parts_own():
+    # the helper behind the model's settings (keep_offset, clip, ...), on a class of its own:
+    # it runs at import, so the model's properties alone would not show a broken one
+    from types import SimpleNamespace
+
+    from ser.runtime import _delegate
+
+    class Holder:
+        clip = _delegate("part", "clip")
+
+        def __init__(self):
+            self.part = SimpleNamespace(clip=3.0)
+
+    h = Holder()
+    assert h.clip == 3.0
+    h.clip = 5.0
+    assert h.part.clip == 5.0 and h.clip == 5.0 and not hasattr(h.part, "None")

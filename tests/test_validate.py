@@ -518,3 +518,12 @@ def test_a_read_inside_a_timed_conjunction_is_mutex_with_a_simultaneous_write():
                             " (:goal (pumped)))", "p.pddl", domain)
     assert validate(domain, problem, "0.000: (pump) [2.000]\n0.001: (top-up)\n").valid
     _fails(validate(domain, problem, "0.000: (pump) [2.000]\n0.000: (top-up)\n"), "mutex", "(level)")
+
+
+def test_a_condition_is_written_back_as_pddl_text():
+    from planner.pddl import ast
+    from planner.validate import cond_text
+
+    c = ast.Or((ast.And((ast.Atom("robot_at", ("kenny", "w1")), ast.Not(ast.Atom("busy")))),
+                ast.Atom("done")))
+    assert cond_text(c) == "(or (and (robot_at kenny w1) (not (busy))) (done))"
