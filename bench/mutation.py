@@ -10,7 +10,7 @@ so a mutant only ever runs those files (mutmut narrows further, to the tests tha
 mutated function). The sample is stratified: each module gets a share of the requested total
 in proportion to its mutant count, at least MIN_PER_MODULE, drawn with a fixed seed.
 
-    nice -n 10 python bench/mutation.py                      # seed 24, all modules: 300 asked, 332 drawn
+    nice -n 10 python bench/mutation.py                      # seed 24, all modules: 300 asked, 331 drawn
     nice -n 15 python bench/mutation.py --module ser.vad --sample 20   # one module, for iterating
 
 Prints the score per module and every surviving mutant with its diff; exits 1 when the goal
