@@ -1,5 +1,7 @@
-"""The runtime's outputs on 30 corpus files equal, bit for bit, those recorded before
-ser/runtime.py was split into its parts (tests/data/make_runtime_reference.py)."""
+"""The runtime's outputs on 30 corpus files equal those recorded before ser/runtime.py
+was split into its parts (tests/data/make_runtime_reference.py), to float32 rounding:
+bit for bit on the recording machine, within a few ulps on a CPU whose SIMD kernels
+sum in another order (seen: 0.08859917521 against 0.08859914541 on an AMD EPYC)."""
 
 from __future__ import annotations
 
@@ -7,6 +9,8 @@ import hashlib
 import importlib.util
 import json
 from pathlib import Path
+
+import numpy as np
 
 from ser import features
 from ser.runtime import DEFAULT_MODEL, ArousalModel
@@ -35,5 +39,7 @@ def test_runtime_outputs_equal_the_recorded_ones(corpora_root):
     got = maker.outputs(ArousalModel.load(), feats, [r["speaker"] for r in rows])
     assert sorted(got) == sorted(ref["outputs"])
     for key, want in ref["outputs"].items():
-        assert got[key] == want, key  # exact: float repr round-trips
+        # float32 rounding of the same arithmetic; any change of the computation moves
+        # the outputs far more
+        np.testing.assert_allclose(got[key], want, rtol=1e-5, atol=1e-6, err_msg=key)
 
