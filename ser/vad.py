@@ -36,9 +36,14 @@ Design (the recipe, data and measurements are in ``recipes/vad/README.md``):
   (noisy -> clean), the window shrinks from ``(context_past,
   context_future)`` to ``context_clean`` (clean speech has sharp edges, noisy
   speech needs more evidence) and the threshold moves from ``threshold`` to
-  ``threshold_clean``.  **Look-ahead: ``context_future`` frames + 6 ms**
-  (``lookahead_seconds``; 106 ms for the shipped model), after which a
-  frame's decision is final.
+  ``threshold_clean``.  Where the model has an edge rule (``edge_snr``), a
+  frame is speech only if a frame within ``edge_context`` of it has a
+  speech-band SNR of at least ``edge_snr``, in recordings whose recent
+  peak-over-floor range is at least ``edge_dyn``: the smoothing carries
+  speech's LLR a few frames into the noise around it, which this trims where
+  speech stands clear of the noise.
+  **Look-ahead: ``context_future`` frames + 6 ms** (``lookahead_seconds``;
+  106 ms for the shipped model), after which a frame's decision is final.
 * **Batch == stream.** :meth:`GMMVad.decide` runs the stream on the whole
   signal.  Every step is row-wise (FFT, reduceat, elementwise), exact
   (running min/max) or a sequential float64 running sum, and the matrix
@@ -83,6 +88,7 @@ FEATURE_NAMES = (
     + [f"ceps{c}" for c in range(1, N_CEPS + 1)]
 )
 _DYN = FEATURE_NAMES.index("peak_over_floor")
+_SNR_SPEECH = FEATURE_NAMES.index("snr_speechband")
 
 
 def _band_edges() -> np.ndarray:
@@ -364,11 +370,12 @@ class VadStream:
         self.vad = vad
         self._feats = FeatureStream()
         self._hist: np.ndarray | None = None  # context_past decided llrs + the undecided ones
+        self._ehist: np.ndarray | None = None  # the same frames' "energetic" flags
         self._thr = np.zeros(0, dtype=np.float32)  # thresholds of the undecided frames
         self._r = np.zeros(0, dtype=np.float32)  # and their cleanliness
         self._pending = 0
 
-    def _decide(self, llr: np.ndarray, thr: np.ndarray, r: np.ndarray,
+    def _decide(self, llr: np.ndarray, thr: np.ndarray, r: np.ndarray, en: np.ndarray,
                 final: bool) -> np.ndarray:
         """Decide every frame whose ``context_future`` successors are known."""
         a, b = self.vad.context_past, self.vad.context_future
@@ -376,15 +383,18 @@ class VadStream:
             if len(llr) == 0:
                 return np.zeros(0, dtype=bool)
             self._hist = np.repeat(llr[:1], a)  # edge padding before the start
+            self._ehist = np.repeat(en[:1], a)
         hist = np.concatenate([self._hist, llr])
+        ehist = np.concatenate([self._ehist, en])
         self._thr = np.concatenate([self._thr, thr])
         self._r = np.concatenate([self._r, r])
         self._pending += len(llr)
         if final:
             ext = np.concatenate([hist, np.repeat(hist[-1:], b)])  # edge padding at the end
+            eext = np.concatenate([ehist, np.repeat(ehist[-1:], b)])
             n_dec = self._pending
         else:
-            ext = hist
+            ext, eext = hist, ehist
             n_dec = max(0, self._pending - b)
         u = len(hist) - self._pending  # first undecided frame; u >= a
         ac, bc = self.vad.context_clean  # nested inside (-a, b)
@@ -399,10 +409,19 @@ class VadStream:
         # clean recordings are smoothed over the shorter window (sharper edges)
         smoothed = mean + self._r[:n_dec] * (mean_clean - mean)
         decisions = smoothed > self._thr[:n_dec]
+        if self.vad.edge_snr is not None:
+            # edges: speech only within edge_context frames of a frame with sound in it
+            # (the smoothing carries the LLR of speech a few frames into the noise)
+            ep, ef = self.vad.edge_context
+            near = np.zeros(n_dec, dtype=bool)
+            for j in range(-ep, ef + 1):
+                near |= eext[u + j:u + j + n_dec]
+            decisions &= near
         self._thr = self._thr[n_dec:]
         self._r = self._r[n_dec:]
         self._pending -= n_dec
         self._hist = hist[len(hist) - (a + self._pending):]
+        self._ehist = ehist[len(ehist) - (a + self._pending):]
         return decisions
 
     def push(self, chunk: np.ndarray) -> np.ndarray:
@@ -422,7 +441,9 @@ class GMMVad:
                  threshold: float = 0.0, context_past: int = 3, context_future: int = 3,
                  threshold_clean: float | None = None,
                  dyn_range: tuple[float, float] = (8.0, 12.0),
-                 context_clean: tuple[int, int] | None = None, source: str = "<memory>"):
+                 context_clean: tuple[int, int] | None = None,
+                 edge_snr: float | None = None, edge_context: tuple[int, int] = (0, 0),
+                 edge_dyn: float = 0.0, source: str = "<memory>"):
         self.speech, self.noise = speech, noise
         self.mean, self.scale = mean.astype(np.float64), scale.astype(np.float64)
         self._mean32 = self.mean.astype(np.float32)
@@ -434,6 +455,14 @@ class GMMVad:
         ac, bc = context_clean if context_clean is not None else (context_past, context_future)
         # the clean smoothing window nests inside the main one
         self.context_clean = (min(int(ac), self.context_past), min(int(bc), self.context_future))
+        # a speech frame needs a frame whose speech-band SNR reaches edge_snr (natural log)
+        # within edge_context (past, future) frames, where the recording's recent
+        # peak-over-floor range is at least edge_dyn (in heavy noise speech's own frames
+        # have a low SNR); None: no such rule
+        self.edge_snr = None if edge_snr is None else float(edge_snr)
+        self.edge_dyn = float(edge_dyn)
+        self.edge_context = (min(int(edge_context[0]), self.context_past),
+                             min(int(edge_context[1]), self.context_future))
         self.source = source
 
     @property
@@ -464,10 +493,16 @@ class GMMVad:
                 ctx_clean = None
                 if "context_clean" in z.files:
                     ctx_clean = tuple(int(v) for v in z["context_clean"])
+                edge_snr, edge_ctx, edge_dyn = None, (0, 0), 0.0
+                if "edge_snr" in z.files:
+                    edge_snr = float(z["edge_snr"])
+                    edge_ctx = tuple(int(v) for v in z["edge_context"])
+                    edge_dyn = float(z["edge_dyn"])
                 return cls(gmm("speech"), gmm("noise"), z["mean"], z["scale"],
                            float(z["threshold"]), int(z["context_past"]),
                            int(z["context_future"]), float(z["threshold_clean"]),
-                           tuple(float(v) for v in z["dyn_range"]), ctx_clean, source=p)
+                           tuple(float(v) for v in z["dyn_range"]), ctx_clean,
+                           edge_snr, edge_ctx, edge_dyn, source=p)
             except KeyError as exc:
                 raise InputError(p, f"VAD model lacks {exc}") from None
 
@@ -484,6 +519,10 @@ class GMMVad:
                   "context_past": np.int64(self.context_past),
                   "context_future": np.int64(self.context_future),
                   "context_clean": np.array(self.context_clean, dtype=np.int64)}
+        if self.edge_snr is not None:
+            arrays["edge_snr"] = np.float64(self.edge_snr)
+            arrays["edge_context"] = np.array(self.edge_context, dtype=np.int64)
+            arrays["edge_dyn"] = np.float64(self.edge_dyn)
         for prefix, g in (("speech", self.speech), ("noise", self.noise)):
             arrays[f"{prefix}_weights"] = g.weights
             arrays[f"{prefix}_means"] = g.means
@@ -512,9 +551,18 @@ class GMMVad:
         t0, t1 = np.float32(self.threshold), np.float32(self.threshold_clean)
         return (t0 + (t1 - t0) * r).astype(np.float32)
 
-    def scores(self, feats: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Per-frame LLR, threshold and cleanliness: what the decision needs."""
-        return self.llr_features(feats), self.thresholds(feats), self.cleanliness(feats)
+    def energetic(self, feats: np.ndarray) -> np.ndarray:
+        """Per frame: its speech-band SNR reaches ``edge_snr``, or the recording is too
+        noisy for the edge rule (peak-over-floor under ``edge_dyn``); all True without it."""
+        if self.edge_snr is None:
+            return np.ones(len(feats), dtype=bool)
+        return ((feats[:, _SNR_SPEECH] >= np.float32(self.edge_snr))
+                | (feats[:, _DYN] < np.float32(self.edge_dyn)))
+
+    def scores(self, feats: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Per-frame LLR, threshold, cleanliness and energy flag: what the decision needs."""
+        return (self.llr_features(feats), self.thresholds(feats), self.cleanliness(feats),
+                self.energetic(feats))
 
     def llr(self, y: np.ndarray) -> np.ndarray:
         return self.llr_features(features(y))
@@ -522,11 +570,14 @@ class GMMVad:
     def stream(self) -> VadStream:
         return VadStream(self)
 
-    def decide_scores(self, llr: np.ndarray, thr: np.ndarray, r: np.ndarray) -> np.ndarray:
-        """Decisions from whole sequences of per-frame LLRs, thresholds and cleanliness."""
+    def decide_scores(self, llr: np.ndarray, thr: np.ndarray, r: np.ndarray,
+                      energetic: np.ndarray | None = None) -> np.ndarray:
+        """Decisions from whole sequences of per-frame LLRs, thresholds, cleanliness and
+        energy flags (:meth:`scores`; flags default to all True)."""
         s = self.stream()
+        en = np.ones(len(llr), bool) if energetic is None else np.asarray(energetic, bool)
         return s._decide(np.asarray(llr, np.float32), np.asarray(thr, np.float32),
-                         np.asarray(r, np.float32), final=True)
+                         np.asarray(r, np.float32), en, final=True)
 
     def decide(self, y: np.ndarray) -> np.ndarray:
         """One bool per 20 ms frame of a whole 16 kHz signal (``ceil(len / 320)``)."""

@@ -3,7 +3,8 @@
 The reference is the documented rule done the plain way, frame by frame in float64:
 edge-pad the LLRs, average them over the past/future context and over the shorter clean
 context, blend the two by the frame's cleanliness, and call the frame speech where that
-is above the frame's threshold. The wearer gating of other work is a later stage; the raw
+is above the frame's threshold and, where the model has an edge rule, a frame within its
+edge context has a speech-band SNR of at least ``edge_snr``. The wearer gating of other work is a later stage; the raw
 decisions pinned here are the GMM VAD's own.
 """
 
@@ -34,7 +35,7 @@ def signal(corpora_root) -> np.ndarray:
     return (y + np.random.default_rng(24).normal(0, 3e-3, len(y))).astype(np.float32)
 
 
-def reference(llr, thr, r, past, future, clean):
+def reference(llr, thr, r, past, future, clean, energetic=None, edge=(0, 0)):
     """(decisions, smoothed score minus threshold) by the documented rule."""
     llr = np.asarray(llr, np.float64)
     padded = np.concatenate([np.repeat(llr[:1], past), llr, np.repeat(llr[-1:], future)])
@@ -45,6 +46,11 @@ def reference(llr, thr, r, past, future, clean):
         mean = padded[centre - past:centre + future + 1].mean()
         mean_clean = padded[centre - cp:centre + cf + 1].mean()
         score = mean + float(r[t]) * (mean_clean - mean) - float(thr[t])
+        if energetic is not None:  # edge-padded like the LLRs
+            near = [energetic[min(max(t + j, 0), len(llr) - 1)]
+                    for j in range(-edge[0], edge[1] + 1)]
+            if not any(near):
+                score = -np.inf
         out.append(score > 0)
         margin.append(score)
     return np.array(out, bool), np.array(margin)
@@ -57,9 +63,10 @@ def _agree(got, want, margin):
 
 
 def test_shipped_model_decisions_follow_the_reference_rule(model, signal):
-    llr, thr, r = model.scores(vad.features(signal))
+    llr, thr, r, en = model.scores(vad.features(signal))
     want, margin = reference(llr, thr, r, model.context_past, model.context_future,
-                             model.context_clean)
+                             model.context_clean, en if model.edge_snr is not None else None,
+                             model.edge_context)
     got = model.decide(signal)
     assert len(got) == vad.n_frames(len(signal)) == len(want)
     _agree(got, want, margin)
@@ -70,37 +77,43 @@ def test_shipped_model_decisions_follow_the_reference_rule(model, signal):
 def test_exact_decisions_on_a_fixed_signal(model, signal):
     d = model.decide(signal)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], d.astype(int), [0]]))).reshape(-1, 2)
-    # one utterance: frames 53 .. 177 (1.06 s .. 3.56 s), as the shipped model decides it
-    assert edges.tolist() == [[53, 178]]
-    assert len(d) == 256 and int(d.sum()) == 125
+    # one utterance: frames 62 .. 178 (1.24 s .. 3.58 s), as the shipped model decides it
+    # (the clean clip's energy labels: frames 76 .. 177)
+    assert edges.tolist() == [[62, 179]]
+    assert len(d) == 256 and int(d.sum()) == 117
 
 
-@settings(max_examples=60, deadline=None, derandomize=True)
+@settings(max_examples=80, deadline=None, derandomize=True)
 @given(st.integers(1, 60), st.integers(0, 2**32 - 1), st.integers(0, 6), st.integers(0, 6),
-       st.integers(0, 6), st.integers(0, 6))
-def test_decide_scores_equals_the_reference_for_any_scores(n, seed, past, future, cp, cf):
+       st.integers(0, 6), st.integers(0, 6), st.booleans(), st.integers(0, 6),
+       st.integers(0, 6))
+def test_decide_scores_equals_the_reference_for_any_scores(n, seed, past, future, cp, cf,
+                                                          edge, ep, ef):
     rng = np.random.default_rng(seed)
-    cp, cf = min(cp, past), min(cf, future)
+    cp, cf, ep, ef = min(cp, past), min(cf, future), min(ep, past), min(ef, future)
     m = vad.GMMVad.default()
     m.context_past, m.context_future, m.context_clean = past, future, (cp, cf)
+    m.edge_snr, m.edge_context = (1.0, (ep, ef)) if edge else (None, (0, 0))
     llr = rng.normal(0, 3, n).astype(np.float32)
     thr = rng.uniform(-2, 2, n).astype(np.float32)
     r = rng.uniform(0, 1, n).astype(np.float32)
-    want, margin = reference(llr, thr, r, past, future, (cp, cf))
-    got = m.decide_scores(llr, thr, r)
+    en = rng.random(n) < 0.3
+    want, margin = reference(llr, thr, r, past, future, (cp, cf), en if edge else None,
+                             (ep, ef))
+    got = m.decide_scores(llr, thr, r, en if edge else None)
     sure = np.abs(margin) > MARGIN
     np.testing.assert_array_equal(got[sure], want[sure])
 
 
 @pytest.fixture(scope="module")
 def short(model, signal):
-    """1.5 s from the start of speech, and its batch decisions."""
-    y = signal[16000:40000]
+    """2 s around the start of speech, and its batch decisions."""
+    y = signal[8000:40000]
     return y, model.decide(y)
 
 
 @settings(max_examples=25, deadline=None, derandomize=True)
-@given(st.lists(st.integers(0, 24000), max_size=25))
+@given(st.lists(st.integers(0, 32000), max_size=25))
 def test_stream_equals_batch_for_any_chunking(model, short, cuts):
     """Any split of the audio into chunks (empty, one-sample, odd) gives the batch's decisions."""
     y, batch = short

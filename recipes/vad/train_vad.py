@@ -111,7 +111,7 @@ def tune(model: vad.GMMVad, devs, cfg: dict):
     scored = []
     for name, y, lab in devs:
         feats = vad.features(y)
-        llr, _, r = model.scores(feats)
+        llr, _, r, _ = model.scores(feats)
         scored.append((name, llr, r, feats, lab[:len(feats)]))
 
     def evaluate(ctx, t0, ctx_clean, t1):
@@ -141,6 +141,55 @@ def tune(model: vad.GMMVad, devs, cfg: dict):
     print(f"  noisy: context {ctx} threshold {best_noisy[2]} (mean F1 {best_noisy[0]:.4f}); "
           f"clean: context {best_clean[1]} threshold {best_clean[2]} (F1 {best_clean[0]:.4f})")
     return ctx, best_noisy[2], best_clean[1], best_clean[2], float(np.mean(scores))
+
+
+def _kind_mean(model: vad.GMMVad, featured) -> float:
+    """Mean dev frame F1 of ``model``, every condition kind (clean included) weighted alike."""
+    by_kind: dict[str, list[float]] = {}
+    for name, feats, lab in featured:
+        d = model.decide_scores(*model.scores(feats))
+        by_kind.setdefault(name.split()[0], []).append(f1(d, lab))
+    return float(np.mean([np.mean(v) for v in by_kind.values()]))
+
+
+def _with(model: vad.GMMVad, **changes) -> vad.GMMVad:
+    kw = dict(threshold=model.threshold, context_past=model.context_past,
+              context_future=model.context_future, threshold_clean=model.threshold_clean,
+              dyn_range=model.dyn_range, context_clean=model.context_clean,
+              edge_snr=model.edge_snr, edge_context=model.edge_context,
+              edge_dyn=model.edge_dyn)
+    kw.update(changes)
+    return vad.GMMVad(model.speech, model.noise, model.mean, model.scale, **kw)
+
+
+def tune_ranges(speech, noise, mean, scale, devs, cfg: dict):
+    """:func:`tune` for each candidate ``dyn_ranges`` (the peak-over-floor span over
+    which noisy settings blend into clean ones), then the edge rule (``edge_contexts``
+    x ``edge_snrs`` x ``edge_dyns``, or none): at each step the choice with the best mean dev F1, every
+    condition kind (clean included) weighted alike."""
+    featured = [(name, vad.features(y), lab) for name, y, lab in devs]
+    featured = [(name, f, lab[:len(f)]) for name, f, lab in featured]
+    best = None
+    for lo, hi in cfg.get("dyn_ranges", [[8.0, 12.0]]):
+        model = vad.GMMVad(speech, noise, mean, scale, dyn_range=(lo, hi))
+        print(f"  dyn_range ({lo}, {hi}):", flush=True)
+        ctx, thr, ctx_clean, thr_clean, _ = tune(model, devs, cfg)
+        model = vad.GMMVad(speech, noise, mean, scale, thr, *ctx, thr_clean, (lo, hi), ctx_clean)
+        score = _kind_mean(model, featured)
+        print(f"  dyn_range ({lo}, {hi}): mean dev F1 over kinds {score:.4f}", flush=True)
+        if best is None or score > best[1]:
+            best = (model, score)
+    base = best[0]
+    for ctx in cfg.get("edge_contexts", []):
+        for snr in cfg.get("edge_snrs", []):
+            for dyn in cfg.get("edge_dyns", [0.0]):
+                model = _with(base, edge_snr=snr, edge_context=tuple(ctx), edge_dyn=dyn)
+                score = _kind_mean(model, featured)
+                print(f"  edge rule {tuple(ctx)} snr >= {snr} where dyn >= {dyn}: "
+                      f"mean dev F1 over kinds {score:.4f}", flush=True)
+                if score > best[1]:
+                    best = (model, score)
+    return best
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -194,11 +243,10 @@ def main(argv: list[str] | None = None) -> int:
             fitted[name], ok = fit_gmm(z[idx], cfg["components"], cfg["seed"])
             print(f"{name} GMM: {len(idx)} frames, converged={ok}, {time.time() - t1:.0f} s",
                   flush=True)
-    model = vad.GMMVad(fitted["speech"], fitted["noise"], mean, scale)
     devs = dev_sets(cfg, root, np.random.default_rng(cfg["seed"] + 1))
-    (a, b), thr, ctx_clean, thr_clean, score = tune(model, devs, cfg)
-    model = vad.GMMVad(model.speech, model.noise, mean, scale, thr, a, b, thr_clean,
-                       model.dyn_range, ctx_clean)
+    model, score = tune_ranges(fitted["speech"], fitted["noise"], mean, scale, devs, cfg)
+    (a, b), thr, ctx_clean, thr_clean = (model.context_past, model.context_future), \
+        model.threshold, model.context_clean, model.threshold_clean
     model.save(args.out, dev_mean_f1=np.float64(score),
                held_out_ravdess_actors=np.array(vt.HELD_OUT, dtype=np.int64))
     print(f"wrote {args.out}: context ({a},{b}) / {ctx_clean}, thresholds {thr} / {thr_clean}, "
