@@ -53,6 +53,17 @@ def interval(e, lo, hi, dlo, dhi):
     return _mul(a, b, 1 / d, 1 / c)
 
 
+def _delta(op, f, a, b):
+    """A numeric effect whose change lies in [a, b], as what it does to an interval."""
+    if op == "increase":
+        return f, 0, a, b
+    if op == "decrease":
+        return f, 0, -b, -a
+    if op == "assign":
+        return f, 1, a, b
+    return f, 2, a, b  # scale-up / scale-down: the range opens up (a, b: NaN when undefined)
+
+
 def satisfiable(cond, lo, hi, dlo, dhi) -> bool:
     a, b = interval(cond[1], lo, hi, dlo, dhi)
     if a != a or b != b:
@@ -190,6 +201,43 @@ class RelaxedPlanHeuristic:
         # shortest duration of actions with constant bounds (the fast path of the exploration)
         self.dmin = [max(b[0], 0.001) if b is not None and b[0] <= b[1] and not self.num_eff[i] else None
                      for i, b in enumerate(self.dur_const)]
+        # the slow path's constants: an action's duration interval (None: it depends on the
+        # state; False: none is allowed), and its fixed numeric effects as the change they make
+        # to a fluent's interval, (fluent, kind, x, y): kind 0 adds x to the lower bound and y
+        # to the upper, 1 sets the interval to [x, y], 2 opens it up
+        self.dconst = [None if b is None else (max(b[0], 0.001), b[1]) if b[0] <= b[1] else False
+                       for b in self.dur_const]
+        self.fixed_delta = [None if effs is None else tuple(_delta(op, f, a, b) for op, f, a, b in effs)
+                            for effs in self.fixed_eff]
+        # the harms' changes where they are constants (a fixed duration, no fluent read), and
+        # each action's preconditions that are such linear conditions, as a set
+        self.harm_x = [None if not h or not self.dconst[i] or any(fluents_of(e, set()) for _, _, e in h)
+                       else tuple((op, f, evaluate(e, (), self.dconst[i][0])) for op, f, e in h)
+                       for i, h in enumerate(self.harm)]
+        self.pre_set = [frozenset(p) for p in self.pre]
+        n_fl = len(task.fluents)
+        self.reads = [f in self.effect_reads for f in range(n_fl)]
+        self.n_conds_of = [len(self.cond_by_fluent.get(f, ())) for f in range(n_fl)]
+
+    def _fire0(self, i, values, atime, dur, ftime, sup, heap, pending_num, widen):
+        """Fire action i at time 0 (one without preconditions), as the exploration's loop does."""
+        atime[i] = 0.0
+        d = self._duration(i, values)
+        if d is None:
+            return
+        dur[i] = d
+        for p in self.start_add[i]:
+            if 0.0 < ftime[p]:
+                ftime[p], sup[p] = 0.0, i
+                heapq.heappush(heap, (0.0, p))
+        te = d[0]
+        for p in self.end_add[i]:
+            if te < ftime[p]:
+                ftime[p], sup[p] = te, i
+                heapq.heappush(heap, (te, p))
+        if self.num_eff[i]:
+            pending_num.append(i)
+            widen(i, te, 1)
 
     def _duration(self, i, values):
         b = self.dur_const[i]
@@ -227,72 +275,54 @@ class RelaxedPlanHeuristic:
         for p in atoms:
             ftime[p] = 0.0
             heap.append((0.0, p))
-        open_f = dict.fromkeys(self.cond_by_fluent, 0)  # unreached conditions per fluent
-        for i, c in enumerate(self.conds):
+        # per fluent: its conditions not reached yet, plus one if an effect reads it (while
+        # positive, widening the fluent may still teach something)
+        live = [n + r for n, r in zip(self.n_conds_of, self.reads)]
+        conds, cond_fluents = self.conds, self.cond_fluents
+        for i, c in enumerate(conds):
             if satisfiable(c, lo, hi, 0.001, INF):
                 ftime[na + i] = 0.0
                 heap.append((0.0, na + i))
-            else:
-                for f in self.cond_fluents[i]:
-                    open_f[f] += 1
+                for f in cond_fluents[i]:
+                    live[f] -= 1
         heapq.heapify(heap)
-        read = self.effect_reads
         cond_when = self.cond_when
         dur = {}
-        pending_num = []  # (time, action) for numeric effects of fired actions
-
-        def fire(i, t):
-            atime[i] = t
-            d = self._duration(i, values)
-            if d is None:
-                return
-            dur[i] = d
-            for p in self.start_add[i]:
-                if t < ftime[p]:
-                    ftime[p], sup[p] = t, i
-                    heapq.heappush(heap, (t, p))
-            te = t + d[0]
-            for p in self.end_add[i]:
-                if te < ftime[p]:
-                    ftime[p], sup[p] = te, i
-                    heapq.heappush(heap, (te, p))
-            if self.num_eff[i]:
-                pending_num.append(i)
-                widen(i, te, 1)
+        pending_num = []  # actions whose numeric effects may be repeated
+        num_eff, fixed_delta = self.num_eff, self.fixed_delta
+        push = heapq.heappush
 
         def widen(i, t, rep):
-            dlo, dhi = dur[i]
-            effs = self.fixed_eff[i] or [(op, f, *interval(e, lo, hi, dlo, dhi)) for op, f, e in self.num_eff[i]]
-            return widen_by(effs, t, i, rep)
-
-        def widen_by(effs, t, i, rep):
-            touched = set()
-            for op, f, a, b in effs:
-                if a != a or b != b or not (open_f.get(f) or f in read):
+            """Apply action i's numeric effects (once more) at time t: True if an interval grew."""
+            effs = fixed_delta[i]
+            if effs is None:
+                dlo, dhi = dur[i]
+                effs = [_delta(op, f, *interval(e, lo, hi, dlo, dhi)) for op, f, e in num_eff[i]]
+            touched = []
+            for f, kind, a, b in effs:
+                if a != a or b != b or not live[f]:
                     continue  # nothing left to learn from this fluent
-                if op == "increase":
+                if kind == 0:
                     nlo, nhi = lo[f] + a, hi[f] + b
-                elif op == "decrease":
-                    nlo, nhi = lo[f] - b, hi[f] - a
-                elif op == "assign":
+                elif kind == 1:
                     nlo, nhi = a, b
-                else:  # scale-up / scale-down: let the range open up
+                else:
                     nlo, nhi = -INF, INF
                 if nhi > hi[f]:
                     hi[f] = nhi
-                    touched.add((f, True))
+                    touched.append((f, True))
                 if nlo < lo[f]:
                     lo[f] = nlo
-                    touched.add((f, False))
+                    touched.append((f, False))
             for side in touched:
                 for c in cond_when.get(side, ()):
-                    if ftime[c] == INF and satisfiable(self.conds[c - na], lo, hi, 0.001, INF):
+                    if ftime[c] == INF and satisfiable(conds[c - na], lo, hi, 0.001, INF):
                         ftime[c], sup[c] = t, i
-                        for g in self.cond_fluents[c - na]:
-                            open_f[g] -= 1
+                        for g in cond_fluents[c - na]:
+                            live[g] -= 1
                         if rep > 1:
                             reps[c] = rep
-                        heapq.heappush(heap, (t, c))
+                        push(heap, (t, c))
             return bool(touched)
 
         for end_time, i, _ in running:
@@ -300,26 +330,27 @@ class RelaxedPlanHeuristic:
             for p in self.end_add[i]:
                 if te < ftime[p]:
                     ftime[p], sup[p] = te, -2 - i
-                    heapq.heappush(heap, (te, p))
+                    push(heap, (te, p))
 
         for t_lit, adds in tils:
             te = max(0.0, t_lit - now)
             for p in adds:
                 if te < ftime[p]:
                     ftime[p], sup[p] = te, -2 - self.n_actions - 1
-                    heapq.heappush(heap, (te, p))
+                    push(heap, (te, p))
 
-        for i in self.no_pre:
-            fire(i, 0.0)
         goal = self.goal
         goal_set = set(goal)
-        users, dmin, start_add, end_add, push = self.users, self.dmin, self.start_add, self.end_add, heapq.heappush
+        users, dmin, dconst, start_add, end_add = self.users, self.dmin, self.dconst, self.start_add, self.end_add
         n_act, n_group0 = self.n_actions, self.n_facts - len(self.groups)
+        pop = heapq.heappop
+        for i in self.no_pre:
+            self._fire0(i, values, atime, dur, ftime, sup, heap, pending_num, widen)
         rounds = 1
         while True:
             left = {g for g in goal_set if ftime[g] > 0.0}
             while heap:
-                t, p = heapq.heappop(heap)
+                t, p = pop(heap)
                 if t > ftime[p]:
                     continue
                 if p in left:
@@ -328,29 +359,39 @@ class RelaxedPlanHeuristic:
                         break
                 for i in users[p]:
                     need[i] -= 1
-                    if need[i] == 0:
-                        if i >= n_act:  # a shared group of preconditions is complete
-                            q = i - n_act + n_group0
-                            if t < ftime[q]:
-                                ftime[q] = t
-                                push(heap, (t, q))
+                    if need[i]:
+                        continue
+                    if i >= n_act:  # a shared group of preconditions is complete
+                        q = i - n_act + n_group0
+                        if t < ftime[q]:
+                            ftime[q] = t
+                            push(heap, (t, q))
+                        continue
+                    # the action's last precondition: it fires now
+                    atime[i] = t
+                    d0 = dmin[i]
+                    if d0 is None:
+                        d = dconst[i]
+                        if d is None:
+                            d = self._duration(i, values)
+                        if not d:
                             continue
-                        d0 = dmin[i]
-                        if d0 is None:
-                            fire(i, t)
-                            continue
-                        atime[i] = t
-                        for q in start_add[i]:
-                            if t < ftime[q]:
-                                ftime[q] = t
-                                sup[q] = i
-                                push(heap, (t, q))
-                        te = t + d0
-                        for q in end_add[i]:
-                            if te < ftime[q]:
-                                ftime[q] = te
-                                sup[q] = i
-                                push(heap, (te, q))
+                        dur[i] = d
+                        d0 = d[0]
+                    for q in start_add[i]:
+                        if t < ftime[q]:
+                            ftime[q] = t
+                            sup[q] = i
+                            push(heap, (t, q))
+                    te = t + d0
+                    for q in end_add[i]:
+                        if te < ftime[q]:
+                            ftime[q] = te
+                            sup[q] = i
+                            push(heap, (te, q))
+                    if num_eff[i]:
+                        pending_num.append(i)
+                        widen(i, te, 1)
             if all(ftime[g] < INF for g in goal) or not pending_num or rounds >= MAX_REPEATS:
                 break
             rounds += 1
@@ -400,19 +441,19 @@ class RelaxedPlanHeuristic:
         """Numeric conditions true now that one relaxed-plan action's effect (at its shortest
         duration) would make false while another relaxed-plan action (or the goal) needs them:
         like goals an action deletes, each costs one more action to restore."""
-        lin, users = self.lin, {}
-        for s in count:
-            for p in self.pre[s]:
-                if p in lin:
-                    users.setdefault(p, set()).add(s)
+        lin, pre_set = self.lin, self.pre_set
         changes: dict[int, list] = {}  # fluent -> (change, action) for each relaxed-plan action
+        harm, harm_x = self.harm, self.harm_x
         for a in count:
-            if not self.harm[a]:
+            if not harm[a]:
                 continue
-            d = dur[a][0] if a in dur else (self.dmin[a] or 0.001)
+            xs = harm_x[a]
+            if xs is None:
+                d = dur[a][0] if a in dur else (self.dmin[a] or 0.001)
+                xs = [(eop, f, evaluate(e, base, d)) for eop, f, e in harm[a]]
             new: dict[int, float] = {}
-            for eop, f, e in self.harm[a]:
-                x, v = evaluate(e, base, d), new.get(f, base[f])
+            for eop, f, x in xs:
+                v = new.get(f, base[f])
                 new[f] = v + x if eop == "increase" else v - x if eop == "decrease" else x
             for f, v in new.items():
                 if v != base[f]:
@@ -425,10 +466,11 @@ class RelaxedPlanHeuristic:
             f, alpha, beta, op = x
             if c in goal_set:
                 sole = None
-            elif c in users:
-                sole = next(iter(users[c])) if len(users[c]) == 1 else None
-            else:
-                continue
+            else:  # the relaxed-plan actions that need it
+                users = [s for s in count if c in pre_set[s]]
+                if not users:
+                    continue
+                sole = users[0] if len(users) == 1 else None
             sign = beta if op in (">=", ">") else -beta
             # the most harmful single change by another action (in the condition's terms)
             worst = min([sign * ch for ch, a in changes[f] if a != sole] + [0.0])
