@@ -215,6 +215,9 @@ class RelaxedPlanHeuristic:
                        else tuple((op, f, evaluate(e, (), self.dconst[i][0])) for op, f, e in h)
                        for i, h in enumerate(self.harm)]
         self.pre_set = [frozenset(p) for p in self.pre]
+        # the one atom a fast-path action adds, at its end and nothing at its start (else -1)
+        self.single = [self.end_add[i][0] if d is not None and not self.start_add[i] and len(self.end_add[i]) == 1
+                       else -1 for i, d in enumerate(self.dmin)]
         n_fl = len(task.fluents)
         self.reads = [f in self.effect_reads for f in range(n_fl)]
         self.n_conds_of = [len(self.cond_by_fluent.get(f, ())) for f in range(n_fl)]
@@ -342,6 +345,7 @@ class RelaxedPlanHeuristic:
         goal = self.goal
         goal_set = set(goal)
         users, dmin, dconst, start_add, end_add = self.users, self.dmin, self.dconst, self.start_add, self.end_add
+        single = self.single
         n_act, n_group0 = self.n_actions, self.n_facts - len(self.groups)
         pop = heapq.heappop
         for i in self.no_pre:
@@ -370,6 +374,14 @@ class RelaxedPlanHeuristic:
                     # the action's last precondition: it fires now
                     atime[i] = t
                     d0 = dmin[i]
+                    q = single[i]
+                    if q >= 0:  # the fast path's commonest case: one end effect, no start effect
+                        te = t + d0
+                        if te < ftime[q]:
+                            ftime[q] = te
+                            sup[q] = i
+                            push(heap, (te, q))
+                        continue
                     if d0 is None:
                         d = dconst[i]
                         if d is None:
