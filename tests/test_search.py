@@ -606,3 +606,37 @@ def test_searches_stop_at_the_deadline_inside_a_wide_expansion(monkeypatch, pddl
         one.evaluated = 0
         assert one.eager(root, S._time.monotonic() + 3) == (None, False)
         assert one.evaluated <= 4
+
+
+def test_the_climb_tries_a_numeric_repair_the_relaxed_plan_leaves_out(monkeypatch):
+    """When no helpful child (the relaxed plan's starts) is better and the climb has seen
+    REPAIR_AFTER nodes (here 0), EHC's helpful climb tries the numeric repairs among the
+    children (comfort: it changes a fluent and leaves the atoms as it found them; so does a
+    move that goes nowhere) before it goes deeper; a child that is neither helpful nor a
+    repair is not tried."""
+    import time
+
+    from planner.search import search as S
+
+    monkeypatch.setattr(S, "REPAIR_AFTER", 0)
+
+    task = _task(problem=PROBLEM.replace("(= (pleasure c2) -0.2)", "(= (pleasure c2) 0.3)"))
+    searcher = S.Searcher(task)
+    # comfort c1, comfort c2, and the moves that go nowhere (they only lower pleasure)
+    assert sorted(f"{task.actions[i].name} {task.actions[i].args[-1]}" for i in searcher.repairs) == \
+        ["comfort c1", "comfort c2", "move boxw", "move home", "move w1"]
+    go = (task.action_index[("move", ("kenny", "home", "w1"))].index,)
+    tried = []
+
+    def evaluate(node):  # only a comfort lowers h; the relaxed plan names one move only
+        a = task.actions[node.step[1]]
+        tried.append(" ".join((a.name, *a.args[1:])))
+        return (4.0 if a.name == "comfort" else 5.0), 0.0, go, False, list(go)
+
+    searcher.evaluate = evaluate
+    root = S._root(task, None)[0]
+    step = searcher._climb(root, (5.0, 0.0, go, False, list(go)), time.monotonic() + 60, True, 1000)
+    assert step is not None and step[1][0] == 4.0
+    assert task.actions[step[0].step[1]].name == "comfort" and step[0].parent is root
+    # the helpful move, the repairs in order (move home->boxw is neither: never tried)
+    assert tried == ["move home w1", "move home home", "comfort"]

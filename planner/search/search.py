@@ -38,6 +38,9 @@ from .heuristic import INF, RelaxedPlanHeuristic, linear_in
 from .postopt import Polisher
 from .schedule import Happening, check, compress, happenings_of, til_snap
 
+#: nodes a helpful climb sees without a better one before it tries the numeric repairs
+REPAIR_AFTER = 8
+
 
 class NoPlanError(Exception):
     """No plan was found; ``reason`` is 'unsolvable' or 'timeout'."""
@@ -123,6 +126,15 @@ class Searcher:
                     continue
             for f in fl:
                 self.other_conds.setdefault(f, []).append(cond)
+        # numeric repairs: actions that change fluents and leave the atoms as they found them
+        # (a social action that lifts a child's pleasure, a refuel); the relaxed plan leaves
+        # them out when it only counts the harm to a condition (heuristic._threats)
+        self.repairs = set()
+        for a in task.actions:
+            s, e = a.start.effect, a.end.effect
+            if (s.num or e.num or a.rates) and not (s.conditional or e.conditional) and \
+                    e.add <= s.delete and s.add <= e.delete and s.delete <= e.add and e.delete <= s.add:
+                self.repairs.add(a.index)
         self.expanded = self.generated = self.evaluated = 0
 
     # ------------------------------------------------------------ successors
@@ -354,6 +366,7 @@ class Searcher:
     def _climb(self, start: Node, h0, deadline, helpful_only, limit, rng=None):
         frontier = [(start, h0)]
         seen = {start.key()}
+        early, early_done = [], False  # nodes whose repairs a plateau makes worth a try
         while frontier and len(seen) < limit:
             nxt = []
             for node, h in frontier:
@@ -388,7 +401,44 @@ class Searcher:
                     nxt.append((child, hc))
                 if _time.monotonic() > deadline:
                     return None
+            if helpful_only and not early_done:  # the first layers, up to one where starts are open
+                if len(frontier) <= 2:
+                    early += [n for n, _ in frontier]
+                early_done = len(frontier) > 2 or any(not n.running for n, _ in frontier)
+            if helpful_only and early_done and early and len(seen) >= REPAIR_AFTER:
+                # the helpful climb is on a plateau: the numeric repairs the relaxed plan does
+                # not name (the social action that lifts a threatened child's pleasure) are
+                # tried from its first layers before it goes deeper, once
+                for node in early:
+                    step = self._better_child(node, h0, seen, deadline)
+                    if step is not None:
+                        return step
+                early, early_done = [], True
             frontier = sorted(nxt, key=lambda x: x[1][0])  # most promising first
+        return None
+
+    def _better_child(self, node: Node, h0, seen: set, deadline: float):
+        """The first child of ``node`` not in ``seen`` that starts a numeric repair (``repairs``)
+        and whose h is below ``h0``, or None."""
+        for op in self.successors(node):
+            if op[0] not in ("start", "seq") or op[1] not in self.repairs:
+                continue
+            child = self.apply(node, op)
+            self.generated += 1
+            if child is None:
+                continue
+            k = child.key()
+            if k in seen:
+                continue
+            seen.add(k)
+            if _time.monotonic() > deadline:
+                return None
+            self.expanded += 1
+            if self.is_goal(child):
+                return child, (0, 0.0, (), False, [])
+            hc = self.evaluate(child)
+            if hc[0] < h0[0]:
+                return child, hc
         return None
 
     def eager(self, root: Node, deadline: float, bound: float = INF):
