@@ -140,6 +140,24 @@ class RelaxedPlanHeuristic:
                 continue
             v = groups.setdefault(shared, self.n_facts + len(groups))
             self.fact_pre.append(tuple(f for f in pre if f not in shared) + (v,))
+        # preconditions that always come together (the same actions need each of them: a
+        # child's three bounds in every hand-over by that child) are one fact as well
+        needed_by: dict[int, list[int]] = {}
+        for i, pre in enumerate(self.fact_pre):
+            for f in pre:
+                if f < self.n_facts:
+                    needed_by.setdefault(f, []).append(i)
+        together: dict[tuple, list[int]] = {}
+        for f, acts in needed_by.items():
+            if len(acts) >= 2:
+                together.setdefault(tuple(acts), []).append(f)
+        merged = {}
+        for facts in together.values():
+            if len(facts) >= 2:
+                v = groups.setdefault(frozenset(facts), self.n_facts + len(groups))
+                merged.update(dict.fromkeys(facts, v))
+        if merged:
+            self.fact_pre = [tuple(dict.fromkeys(merged.get(f, f) for f in pre)) for pre in self.fact_pre]
         self.groups = list(groups)
         self.users += [[] for _ in range(len(conds) + len(groups))]
         for i, pre in enumerate(self.fact_pre + self.groups):
