@@ -233,11 +233,11 @@ class FeatureStream:
 
     def _frames(self, ext: np.ndarray, n: int) -> np.ndarray:
         # frame t's window: ext[t*FRAME : t*FRAME + WINDOW], centred on the frame
-        frames = np.lib.stride_tricks.sliding_window_view(ext, WINDOW)[::FRAME][:n] * _WIN
-        # the FFT row-block by row-block: about 3x faster than all rows at once (cache)
+        frames = np.lib.stride_tricks.sliding_window_view(ext, WINDOW)[::FRAME][:n]
+        # windowing and FFT row-block by row-block: about 3x faster than all rows at once
         sq = np.empty((n, N_FFT // 2 + 1), np.complex64)
         for i in range(0, n, _ROW_BLOCK):
-            sq[i:i + _ROW_BLOCK] = np.fft.rfft(frames[i:i + _ROW_BLOCK], n=N_FFT, axis=1)
+            sq[i:i + _ROW_BLOCK] = np.fft.rfft(frames[i:i + _ROW_BLOCK] * _WIN, n=N_FFT, axis=1)
         sq = sq.view(np.float32)  # re, im interleaved
         sq *= sq
         # band power: sum of re^2 + im^2 over the band's bins, plus the silence floor
@@ -309,7 +309,8 @@ class FeatureStream:
         power = sq[:, 2 * lo:2 * hi:2] + sq[:, 2 * lo + 1:2 * hi:2]
         power += eps_bin
         white[:, lo:hi] = np.maximum(power / floor_bins - 1.0, 0.0)
-        ac = np.fft.irfft(white, n=_VOICE_FFT, axis=1)[:, :_LAGS[1] + 1] * _lag_weight()
+        ac = np.concatenate([np.fft.irfft(white[i:i + _ROW_BLOCK], n=_VOICE_FFT, axis=1)
+                             [:, :_LAGS[1] + 1] for i in range(0, n, _ROW_BLOCK)]) * _lag_weight()
         voicing = ac[:, _LAGS[0]:].max(axis=1) / np.maximum(ac[:, 0], 1e-6)
         voicing = np.clip(voicing, -1.0, 1.5)
 
@@ -356,8 +357,8 @@ class _GMM:
         k, d = self.means.shape
         z = _rowwise_matmul(x, self._lin)
         z -= self._shift
-        z *= z
-        a = self._const - np.float32(0.5) * z.reshape(len(x), k, d).sum(axis=2)
+        z = z.reshape(len(x), k, d)
+        a = self._const - np.float32(0.5) * np.einsum("nkd,nkd->nk", z, z)  # squares summed
         m = a.max(axis=1, keepdims=True)
         a -= m
         return m[:, 0] + np.log(np.exp(a).sum(axis=1))
