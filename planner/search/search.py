@@ -380,14 +380,9 @@ class Searcher:
                              key=lambda op: (-1 if h[3] else len(rank)) if op[0] in ("end", "til")
                              else rank.get(op[1], len(rank) + 1))
                 for op in ops:
-                    child = self.apply(node, op)
-                    self.generated += 1
+                    child = self._unseen_child(node, op, seen)
                     if child is None:
                         continue
-                    k = child.key()
-                    if k in seen:
-                        continue
-                    seen.add(k)
                     if _time.monotonic() > deadline:  # a node may have thousands of children
                         return None
                     self.expanded += 1
@@ -417,20 +412,28 @@ class Searcher:
             frontier = sorted(nxt, key=lambda x: x[1][0])  # most promising first
         return None
 
+    def _unseen_child(self, node: Node, op, seen: set):
+        """The child ``op`` makes of ``node`` (counted as generated), or None where it is
+        not applicable or its state is in ``seen``; a new state joins ``seen``."""
+        child = self.apply(node, op)
+        self.generated += 1
+        if child is None:
+            return None
+        k = child.key()
+        if k in seen:
+            return None
+        seen.add(k)
+        return child
+
     def _better_child(self, node: Node, h0, seen: set, deadline: float):
         """The first child of ``node`` not in ``seen`` that starts a numeric repair (``repairs``)
         and whose h is below ``h0``, or None."""
         for op in self.successors(node):
             if op[0] not in ("start", "seq") or op[1] not in self.repairs:
                 continue
-            child = self.apply(node, op)
-            self.generated += 1
+            child = self._unseen_child(node, op, seen)
             if child is None:
                 continue
-            k = child.key()
-            if k in seen:
-                continue
-            seen.add(k)
             if _time.monotonic() > deadline:
                 return None
             self.expanded += 1
