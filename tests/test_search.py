@@ -727,10 +727,10 @@ def test_every_polish_of_an_anytime_plan_keeps_to_the_patience_given(monkeypatch
     monkeypatch.setattr(Polisher, "improve", spy_improve)
     monkeypatch.setattr(Polisher, "kick", spy_kick)
     task = _task()
-    p = plan(task, time_limit=10, anytime=True, patience=0.6)
+    p = plan(task, time_limit=10, anytime=True, patience=1.5)
     assert not p.stats["optimal_in_search_space"] and p.stats["kicks"] >= 1
     assert ("kick", True) in calls
-    assert {x for kind, x in calls if kind == "improve"} == {0.6}
+    assert {x for kind, x in calls if kind == "improve"} == {1.5}
     assert _valid(task, p) is None
 
 
