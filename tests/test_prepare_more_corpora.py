@@ -1,10 +1,10 @@
-"""ASED v1 and emotiontts_open_db recipes: fake trees, plus the committed manifests where the corpora are here."""
+"""ASED v1 and emotiontts_open_db recipes on fake trees (the corpora are not in ../shared; checking the
+committed manifests against a real copy is a command in data_manifests/README.md, not a test)."""
 
 from __future__ import annotations
 
 import collections
 import importlib.util
-import os
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +16,6 @@ from ser import manifest
 REPO = Path(__file__).resolve().parent.parent
 RECIPES = REPO / "recipes"
 MANIFESTS = REPO / "data_manifests"
-# the two corpora are not in ../shared: data_manifests/README.md says where to get them
-EXTRA = Path(os.environ.get("SER_EXTRA_CORPORA", REPO.parent / "corpora_extra"))
 
 
 @pytest.fixture(autouse=True)
@@ -133,11 +131,3 @@ def test_committed_manifest_counts(corpus):
     assert (genders["female"], genders["male"]) == (female, male)
     assert all(r["path"].startswith(f"{corpus}/") for r in rows)
 
-
-@pytest.mark.parametrize("corpus", sorted(EXPECTED))
-def test_committed_manifest_is_what_the_recipe_writes(corpus, tmp_path):
-    if not (EXTRA / corpus).is_dir():
-        pytest.skip(f"{EXTRA / corpus} not present on this machine (data_manifests/README.md)")
-    out = tmp_path / f"{corpus}.jsonl"
-    assert prepare(corpus, EXTRA / corpus, out, "--data-root", str(EXTRA)) == 0
-    assert out.read_text() == (MANIFESTS / f"{corpus}.jsonl").read_text()
