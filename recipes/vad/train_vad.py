@@ -99,7 +99,7 @@ def dev_sets(cfg: dict, root: Path, rng: np.random.Generator):
     return out
 
 
-def tune(model: vad.GMMVad, devs, cfg: dict):
+def tune(model: vad.GMMVad, featured, cfg: dict):
     """Smoothing contexts and thresholds with the best dev frame F1.
 
     The noisy pair (context, threshold) maximises the mean F1 over the noisy dev
@@ -109,10 +109,9 @@ def tune(model: vad.GMMVad, devs, cfg: dict):
     about 0 and 1 there, so the two choices are separable.
     """
     scored = []
-    for name, y, lab in devs:
-        feats = vad.features(y)
+    for name, feats, lab in featured:  # (condition, features, labels) per dev session
         llr, _, r, _ = model.scores(feats)
-        scored.append((name, llr, r, feats, lab[:len(feats)]))
+        scored.append((name, llr, r, feats, lab))
 
     def evaluate(ctx, t0, ctx_clean, t1):
         m = vad.GMMVad(model.speech, model.noise, model.mean, model.scale, t0, *ctx, t1,
@@ -165,15 +164,17 @@ def _with(model: vad.GMMVad, **changes) -> vad.GMMVad:
 def tune_ranges(speech, noise, mean, scale, devs, cfg: dict):
     """:func:`tune` for each candidate ``dyn_ranges`` (the peak-over-floor span over
     which noisy settings blend into clean ones), then the edge rule (``edge_contexts``
-    x ``edge_snrs`` x ``edge_dyns``, or none): at each step the choice with the best mean dev F1, every
-    condition kind (clean included) weighted alike."""
-    featured = [(name, vad.features(y), lab) for name, y, lab in devs]
-    featured = [(name, f, lab[:len(f)]) for name, f, lab in featured]
+    x ``edge_snrs`` x ``edge_dyns``, or none): at each step the choice with the best
+    mean dev F1, every condition kind (clean included) weighted alike."""
+    featured = []
+    for name, y, lab in devs:  # the features once: every candidate reuses them
+        feats = vad.features(y)
+        featured.append((name, feats, lab[:len(feats)]))
     best = None
     for lo, hi in cfg.get("dyn_ranges", [[8.0, 12.0]]):
         model = vad.GMMVad(speech, noise, mean, scale, dyn_range=(lo, hi))
         print(f"  dyn_range ({lo}, {hi}):", flush=True)
-        ctx, thr, ctx_clean, thr_clean, _ = tune(model, devs, cfg)
+        ctx, thr, ctx_clean, thr_clean, _ = tune(model, featured, cfg)
         model = vad.GMMVad(speech, noise, mean, scale, thr, *ctx, thr_clean, (lo, hi), ctx_clean)
         score = _kind_mean(model, featured)
         print(f"  dyn_range ({lo}, {hi}): mean dev F1 over kinds {score:.4f}", flush=True)
@@ -245,12 +246,14 @@ def main(argv: list[str] | None = None) -> int:
                   flush=True)
     devs = dev_sets(cfg, root, np.random.default_rng(cfg["seed"] + 1))
     model, score = tune_ranges(fitted["speech"], fitted["noise"], mean, scale, devs, cfg)
-    (a, b), thr, ctx_clean, thr_clean = (model.context_past, model.context_future), \
-        model.threshold, model.context_clean, model.threshold_clean
     model.save(args.out, dev_mean_f1=np.float64(score),
                held_out_ravdess_actors=np.array(vt.HELD_OUT, dtype=np.int64))
-    print(f"wrote {args.out}: context ({a},{b}) / {ctx_clean}, thresholds {thr} / {thr_clean}, "
-          f"dev mean frame F1 {score:.4f}, "
+    m = model
+    edge = ("none" if m.edge_snr is None else
+            f"{m.edge_context} snr >= {m.edge_snr} where dyn >= {m.edge_dyn}")
+    print(f"wrote {args.out}: context ({m.context_past},{m.context_future}) / "
+          f"{m.context_clean}, thresholds {m.threshold} / {m.threshold_clean}, blend "
+          f"{m.dyn_range}, edge rule {edge}, dev mean frame F1 {score:.4f}, "
           f"{time.time() - t0:.0f} s in all")
     return 0
 
