@@ -56,10 +56,17 @@ PROBLEM = """
 """
 
 
-def _setup():
-    domain = parse_domain(DOMAIN, "d")
-    problem = parse_problem(PROBLEM, "p", domain)
+# move to the toy, cheer 30 s (far longer than store's pleasure condition needs), store
+CHEER_PLAN = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
+              "40.002: (store kenny t1 w1) [5.000]\n")
+
+
+def _grounded(domain_text: str = DOMAIN, problem_text: str = PROBLEM):
+    """(domain, problem, task) of a domain and problem text (by default the ones above)."""
+    domain = parse_domain(domain_text, "d")
+    problem = parse_problem(problem_text, "p", domain)
     return domain, problem, ground(domain, problem)
+
 
 
 def _polish(task, text: str, seconds: float = 5.0):
@@ -74,9 +81,8 @@ def _steps(task, seq):
 
 def test_overlong_comfort_is_cut_to_what_the_next_condition_needs():
     # the move leaves pleasure at -0.05; store needs >= 0: cheer for 2.5 s is enough, not 30
-    domain, problem, task = _setup()
-    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
-            "40.002: (store kenny t1 w1) [5.000]\n")
+    domain, problem, task = _grounded()
+    text = CHEER_PLAN
     assert validate(domain, problem, text).valid
     makespan, seq = _polish(task, text)
     assert _steps(task, seq) == [("move", 10.0), ("cheer", 2.5), ("store", 5.0)]
@@ -85,7 +91,7 @@ def test_overlong_comfort_is_cut_to_what_the_next_condition_needs():
 
 def test_detour_is_eliminated_and_a_broken_move_replaced():
     # home -> w2 -> w1: the move to w2 does nothing useful; w2 -> w1 becomes home -> w1
-    domain, problem, task = _setup()
+    domain, problem, task = _grounded()
     text = ("0.000: (move kenny home w2) [10.000]\n10.001: (cheer c1) [10.000]\n"
             "20.002: (move kenny w2 w1) [10.000]\n30.003: (cheer c1) [10.000]\n"
             "40.004: (store kenny t1 w1) [5.000]\n")
@@ -101,7 +107,7 @@ def test_detour_is_eliminated_and_a_broken_move_replaced():
 
 def test_slow_strategy_gives_way_to_a_faster_one():
     # soothe (0.01/s) for 20 s gives what cheer (0.02/s) gives in 10 s
-    domain, problem, task = _setup()
+    domain, problem, task = _grounded()
     text = ("0.000: (soothe c1) [20.000]\n20.001: (move kenny home w1) [10.000]\n"
             "30.002: (store kenny t1 w1) [5.000]\n")
     assert validate(domain, problem, text).valid
@@ -112,7 +118,7 @@ def test_slow_strategy_gives_way_to_a_faster_one():
 
 
 def test_incumbent_is_the_floor_and_a_bad_one_is_ignored():
-    domain, problem, task = _setup()
+    domain, problem, task = _grounded()
     good = parse_ipc("0.000: (soothe c1) [30.000]\n30.001: (move kenny home w1) [10.000]\n"
                      "40.002: (store kenny t1 w1) [5.000]\n")
     p = plan(task, time_limit=5.0, anytime=True, patience=1.0, incumbent=good)
@@ -164,9 +170,8 @@ def test_mid_execution_anytime_plan_is_valid_with_the_running_action():
 def test_evaluate_polish_and_patience_agree_on_the_overlong_comfort():
     from planner.search.postopt import polish
 
-    domain, problem, task = _setup()
-    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
-            "40.002: (store kenny t1 w1) [5.000]\n")
+    domain, problem, task = _grounded()
+    text = CHEER_PLAN
     seq = sorted(happenings_of(task, parse_ipc(text)), key=lambda h: (h.time, h.kind != "end"))
     polisher = Polisher(task, task.init_atoms, task.init_values)
     makespan, _ = polisher.evaluate(polisher.draft(seq))
@@ -185,9 +190,8 @@ def _seq(task, text: str):
 def test_the_checked_shrink_halves_a_cut_until_the_plan_holds():
     # the slow path alone: cheer's cut from 30 s to its bound of 1 s breaks store's
     # (>= pleasure 0); half that cut (to 15.5 s) holds, and is taken at once
-    _, _, task = _setup()
-    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
-            "40.002: (store kenny t1 w1) [5.000]\n")
+    _, _, task = _grounded()
+    text = CHEER_PLAN
     polisher = Polisher(task, task.init_atoms, task.init_values)
     draft = polisher.draft(_seq(task, text))
     before = [list(o) for o in draft.occs]
@@ -210,11 +214,8 @@ def test_a_strict_condition_is_kept_just_past_its_threshold():
     # store needs pleasure > 0 (strict); after the move it is -0.05, so cheer (0.02/s) must
     # run more than 2.5 s: 2.501 s, the least on the 1 ms grid
     assert STRICT != DOMAIN
-    d = parse_domain(STRICT, "d")
-    p = parse_problem(PROBLEM, "p", d)
-    task = ground(d, p)
-    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
-            "40.002: (store kenny t1 w1) [5.000]\n")
+    d, p, task = _grounded(STRICT)
+    text = CHEER_PLAN
     assert validate(d, p, text).valid
     polisher = Polisher(task, task.init_atoms, task.init_values)
     # one shrink, by the linearised margins: 2.501 at once, checked once
@@ -239,9 +240,7 @@ def test_a_numeric_role_goes_to_a_faster_strategy_at_the_duration_its_rate_needs
     # duration comes from cheer's rate alone (0.02/s, its fixed part aside): 10 s, which
     # the shrink then cuts to 8. The state holds nothing but cheer's own precondition.
     assert HEADSTART != DOMAIN
-    d = parse_domain(HEADSTART, "d")
-    p = parse_problem(CALM, "p", d)
-    task = ground(d, p)
+    d, p, task = _grounded(HEADSTART, CALM)
     text = "0.000: (soothe c1) [20.000]\n"
     assert validate(d, p, text).valid
     makespan, seq = Polisher(task, task.init_atoms, task.init_values).improve(
@@ -269,7 +268,7 @@ class _Pick:
 def test_a_kick_repairs_the_later_step_it_breaks():
     # cheer set to its longest (30 s) leaves pleasure at 0.55: the soothe after it
     # (pleasure < 0.5) cannot start and is dropped; the rest is a valid, longer plan
-    domain, problem, task = _setup()
+    domain, problem, task = _grounded()
     text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [5.000]\n"
             "15.002: (soothe c1) [10.000]\n25.003: (store kenny t1 w1) [5.000]\n")
     assert validate(domain, problem, text).valid
@@ -291,7 +290,7 @@ def test_patience_is_time_passed_so_a_clock_that_stands_still_never_runs_out(mon
 
     from planner.search import postopt
 
-    _, _, task = _setup()
+    _, _, task = _grounded()
     text = ("0.000: (move kenny home w2) [10.000]\n10.001: (cheer c1) [10.000]\n"
             "20.002: (move kenny w2 w1) [10.000]\n30.003: (cheer c1) [10.000]\n"
             "40.004: (store kenny t1 w1) [5.000]\n")
@@ -308,9 +307,7 @@ def test_a_substitute_that_breaks_a_later_step_comes_with_its_repair():
     # soothe of 6 s (0.06 at 0.01/s); 16.001 s instead of 21.001
     goal = CALM.replace("(>= (pleasure c1) 0.2)", "(>= (pleasure c1) 0.26)")
     assert goal != CALM
-    d = parse_domain(HEADSTART, "d")
-    p = parse_problem(goal, "p", d)
-    task = ground(d, p)
+    d, p, task = _grounded(HEADSTART, goal)
     text = "0.000: (soothe c1) [20.000]\n20.001: (cheer c1) [1.000]\n"
     assert validate(d, p, text).valid
     polisher = Polisher(task, task.init_atoms, task.init_values)
@@ -335,9 +332,7 @@ PAT = DOMAIN.rstrip()[:-1] + """
 def test_a_role_is_transferred_only_to_an_action_whose_change_grows_with_its_duration():
     goal = CALM.replace("(>= (pleasure c1) 0.2)", "(>= (pleasure c1) 0.1)")
     assert goal != CALM
-    d = parse_domain(PAT, "d")
-    p = parse_problem(goal, "p", d)
-    task = ground(d, p)
+    d, p, task = _grounded(PAT, goal)
     polisher = Polisher(task, task.init_atoms, task.init_values)
     # soothe's 0.05 goes to cheer (0.02/s): 2.5 s more cheer, no soothe
     text = "0.000: (soothe c1) [5.000]\n5.001: (cheer c1) [5.000]\n"
@@ -362,11 +357,8 @@ def test_a_shrink_cuts_again_from_its_first_cut_where_the_effect_is_not_linear()
     # 30 s (0.059/s, the last second's gain) and cuts to 15.594 s; the second reads it
     # there (0.030188/s, margin 0.193173) and cuts to 9.196 s: one shrink, two checks
     assert QUAD != DOMAIN
-    d = parse_domain(QUAD, "d")
-    p = parse_problem(PROBLEM, "p", d)
-    task = ground(d, p)
-    text = ("0.000: (move kenny home w1) [10.000]\n10.001: (cheer c1) [30.000]\n"
-            "40.002: (store kenny t1 w1) [5.000]\n")
+    d, p, task = _grounded(QUAD)
+    text = CHEER_PLAN
     assert validate(d, p, text).valid
     polisher = Polisher(task, task.init_atoms, task.init_values)
     _, (makespan, seq) = polisher.shrink(polisher.draft(_seq(task, text)), 45.002,
