@@ -13,6 +13,7 @@ from ser.runtime import ArousalModel  # noqa: E402
 from ser.train import deployed_normalization  # noqa: E402
 
 RECIPE = Path(__file__).resolve().parent.parent / "recipes" / "aggregate" / "train.yaml"
+SHIPPED = RECIPE.with_name("train5.yaml")  # the shipped model's recipe: five corpora
 
 
 def test_stream_prior_replaces_the_training_prior_in_the_export():
@@ -25,8 +26,13 @@ def test_stream_prior_replaces_the_training_prior_in_the_export():
 
 
 def test_shipped_model_matches_its_recipe():
-    recipe = yaml.safe_load(RECIPE.read_text())
+    recipe = yaml.safe_load(SHIPPED.read_text())
     model = ArousalModel.load()
+    trained = model.config["training"]["config"]
+    assert trained["data"]["train"] == recipe["data"]["train"]
+    # the session bench's report speakers stay unheard (bench/bench_sessions.py)
+    assert trained["data"]["exclude_speakers"] == recipe["data"]["exclude_speakers"]
+    assert trained["train"]["epoch_items"] == recipe["train"]["epoch_items"]
     assert model.prior_frames == float(recipe["normalization"]["stream_prior_frames"])
     assert model.hidden == recipe["model"]["hidden"] == 128
     assert model.layers == recipe["model"]["layers"] == 2
@@ -44,6 +50,19 @@ def test_shipped_model_matches_its_recipe():
     if fused:
         assert model.anchor_weight == fused
         assert model.anchor.prior_utterances == float(recipe["anchor"]["prior_utterances"])
+
+
+def test_five_corpus_recipe_is_the_three_corpus_one_but_for_its_data():
+    """train5.yaml's header promises train.yaml's recipe on more data."""
+    from ser.train import load_config
+
+    three, five = load_config(RECIPE), load_config(SHIPPED)
+    for section in ("features", "normalization", "augment", "model", "tasks", "anchor"):
+        assert five[section] == three[section], section
+    assert {k: v for k, v in five["train"].items() if k != "epoch_items"} == {
+        k: v for k, v in three["train"].items() if k != "epoch_items"}
+    assert five["data"]["train"][:3] == three["data"]["train"]
+    assert five["data"]["val_fraction"] == three["data"]["val_fraction"]
 
 
 def test_single_corpus_recipes_train_what_the_aggregate_recipe_trains():
