@@ -1,6 +1,7 @@
 """Wearer-detection benchmark: hearing the child who wears the microphone.
 
     python bench/bench_wearer.py [--quick] [--wearers N] [--skip-baselines] [--skip-memory]
+                                 [--robust] [--cache NPZ]
 
 Test set (``bench/playroom.py``): REPORT speakers only (none of them in the
 wearer gate's training data), each about 200 s of utterances with 0.2-3 s
@@ -25,6 +26,11 @@ alike).  Exits 1 when a goal is missed:
   most of it), and >= 95 % of every child's kept utterances the child's own;
 * VAD + wearer gate + segmenter RTF <= 0.0005 CPU time on one core; peak RSS
   of ``ser-segment`` flat in file length (2 h within 20 MB of 10 min).
+
+``--robust`` adds a table without goals, for rooms the scenes above leave out:
+background talkers heard through a reverberant room (RT60 0.5 s; the lapel
+microphone hears its wearer dry) and child-like wearers (pitch and formants
+raised 5 semitones), for up to 4 of the wearers.
 """
 
 from __future__ import annotations
@@ -136,6 +142,50 @@ def crosstalk_scores(scenes, listener: Listener) -> tuple[float, float, int]:
     return right / max(1, total), own / max(1, kept), total
 
 
+def robustness_scenes(n_wearers: int, seconds: float) -> list[pr.Scene]:
+    """Rooms the goals do not cover, for the first ``n_wearers`` REPORT wearers: the
+    background talkers heard through a reverberant room (RT60 0.5 s, the wearer's
+    lapel microphone hears the wearer dry), and the wearer's voice made child-like."""
+    rev = [pr.Condition("talkers 15 dB, RT60 0.5 s", "continuous", 15.0, noise_db=25.0,
+                        reverb=0.5),
+           pr.Condition("intermittent 15, RT60 0.5", "intermittent", 15.0, noise_db=25.0,
+                        reverb=0.5)]
+    child = [c for c in pr.report_conditions() if c.name in ("quiet", "pink 10 dB",
+                                                              "talkers 15 dB")]
+    out = pr.build_scenes(vt.data_root(), pr.REPORT, n_wearers, seconds=seconds, conditions=rev)
+    for sc in pr.build_scenes(vt.data_root(), pr.REPORT, n_wearers, seconds=seconds,
+                              conditions=child, pitch_steps=5.0):
+        out.append(pr.Scene(f"child-like, {sc.name}", sc.wearer, sc.y, sc.labels))
+    return out
+
+
+def robust_table(listener: Listener, anyone: Listener, methods: list[str], n_wearers: int,
+                 seconds: float, webrtc_mode: int = 3) -> None:
+    scenes = robustness_scenes(n_wearers, seconds)
+    scores = defaultdict(list)
+    for sc in scenes:
+        for m in methods:
+            if m == "listener":
+                d = listener.decide(sc.y)
+            elif m == "gmm-vad":
+                d = anyone.decide(sc.y)
+            elif m == "2-gauss":
+                d = two_gaussian(sc.y)
+            elif m == "silero":
+                d = silero_frames(sc.y)
+            else:
+                d = webrtc_frames(sc.y, webrtc_mode)
+            scores[sc.name, m].append((frame_f1(d, sc.labels), utterance_f1(d, sc.labels)))
+    print(f"\nrobustness (no goals; {n_wearers} REPORT wearers): frame F1 / utterance F1")
+    head = f"{'condition':27s} | " + " | ".join(f"{m:>11s}" for m in methods)
+    print(head)
+    print("-" * len(head))
+    for name in dict.fromkeys(sc.name for sc in scenes):
+        cells = [f"{np.mean(scores[name, m], axis=0)[0]:.3f}/"
+                 f"{np.mean(scores[name, m], axis=0)[1]:.3f}" for m in methods]
+        print(f"{name:27s} | " + " | ".join(cells))
+
+
 def load_or_build(cache: str | None, n_wearers: int, seconds: float) -> list[pr.Scene]:
     if cache and Path(cache).is_file():
         with np.load(cache, allow_pickle=False) as z:
@@ -158,6 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wearers", type=int, default=8)
     ap.add_argument("--skip-baselines", action="store_true", help="no webrtcvad / Silero")
     ap.add_argument("--skip-memory", action="store_true")
+    ap.add_argument("--robust", action="store_true",
+                    help="also rooms the goals do not cover: reverberant background talkers "
+                    "(RT60 0.5 s) and child-like wearers (+5 semitones), reported without goals")
     ap.add_argument("--cache", metavar="NPZ", help="keep the built scenes in this file and "
                     "reuse them when it exists (the scenes are deterministic)")
     args = ap.parse_args(argv)
@@ -272,6 +325,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{'ok' if ok else 'MISSED'}")
     if not ok:
         failures.append(f"RTF {r:.6f} > {GOAL_RTF}")
+    if args.robust:
+        robust_table(listener, anyone, methods, min(4, n_wearers), seconds,
+                     best if not args.skip_baselines else 3)
     if not args.skip_memory:
         base = next(s.y for s in scenes if s.name == "talkers 15 dB")
         (m_short, _), (m_long, _) = rss_short_and_long(base, 2.0)

@@ -106,18 +106,51 @@ def background(n: int, rng: np.random.Generator, pools: list[list[Path]], interm
     return sum(talker(n, rng, pools[i], intermittent, cache) for i in idx)
 
 
+def _fft_convolve(x: np.ndarray, h: np.ndarray) -> np.ndarray:
+    m = len(x) + len(h) - 1
+    nfft = 1 << (m - 1).bit_length()
+    return np.fft.irfft(np.fft.rfft(x, nfft) * np.fft.rfft(h, nfft), nfft)[:m].astype(np.float32)
+
+
 def _scale_to(x: np.ndarray, power: float, ref_power: float, below_db: float) -> np.ndarray:
     return (x * np.sqrt(ref_power / max(power, 1e-20) / 10 ** (below_db / 10))).astype(np.float32)
 
 
+def child_like(steps: float):
+    """A file transform that raises pitch and formants together by ``steps`` semitones
+    (librosa's resampling pitch shift: a shorter vocal tract, roughly a child's);
+    none for 0."""
+    if not steps:
+        return None
+    import librosa  # bench-only (the dev extra)
+
+    def shift(y: np.ndarray) -> np.ndarray:
+        return librosa.effects.pitch_shift(np.asarray(y, np.float32), sr=audio.SR,
+                                           n_steps=steps).astype(np.float32)
+    return shift
+
+
+def room_response(rt60: float, rng: np.random.Generator, drr_db: float = -5.0) -> np.ndarray:
+    """A far talker's room: a direct path, then an exponentially decaying noise tail
+    (-60 dB at ``rt60`` s) carrying ``-drr_db`` dB more energy than the direct path
+    (a few metres away); unit energy in all."""
+    n = max(2, int(rt60 * audio.SR))
+    t = np.arange(1, n) / audio.SR
+    tail = rng.standard_normal(n - 1) * np.exp(-3 * np.log(10) * t / rt60)
+    tail *= np.sqrt(10 ** (-drr_db / 10) / np.sum(tail ** 2))
+    h = np.concatenate([[1.0], tail])
+    return (h / np.sqrt(np.sum(h ** 2))).astype(np.float32)
+
+
 def wearer_session(root: Path, corpus: str, spk, rng: np.random.Generator,
-                   seconds: float = 200.0, gaps: tuple[float, float] = (0.2, 3.0)) -> vt.Session:
+                   seconds: float = 200.0, gaps: tuple[float, float] = (0.2, 3.0),
+                   pitch_steps: float = 0.0) -> vt.Session:
     files = speaker_files(root, corpus, spk)
     files = [files[i] for i in rng.permutation(len(files))]
     # about `seconds` of speech and pauses: files average their length + the mean pause
     mean_len = np.mean([audio.info(f).duration for f in files[:10]]) + np.mean(gaps)
     k = max(5, min(len(files), int(seconds / mean_len)))
-    return vt.build_session(files[:k], rng, gaps)
+    return vt.build_session(files[:k], rng, gaps, transform=child_like(pitch_steps))
 
 
 def _pools(root: Path, partition, wearer: tuple, other_corpora: bool) -> list[list[Path]]:
@@ -137,6 +170,7 @@ class Condition:
     talkers_db: float = 15.0
     noise: str = "pink"  # pink | white
     noise_db: float = 45.0  # a quiet room still has a little noise
+    reverb: float = 0.0  # RT60 (s) of the room the background talkers are heard through
 
 
 def report_conditions() -> list[Condition]:
@@ -176,14 +210,15 @@ def _wearer_order(partition, n_wearers: int, rng: np.random.Generator) -> list[t
 
 def build_scenes(root: Path, partition, n_wearers: int, seed: int = 7,
                  seconds: float = 200.0, conditions=None, per_wearer: int = 0,
-                 other_corpora: bool = True) -> list[Scene]:
+                 other_corpora: bool = True, pitch_steps: float = 0.0) -> list[Scene]:
     """Every condition for ``n_wearers`` wearers drawn in turn from ``partition``
-    (``conditions``, default the report's; or ``per_wearer`` random training rooms)."""
+    (``conditions``, default the report's; or ``per_wearer`` random training rooms);
+    ``pitch_steps``: every wearer's voice made child-like (:func:`child_like`)."""
     rng = np.random.default_rng(seed)
     cache: dict = {}
     scenes = []
     for corpus, spk in _wearer_order(partition, n_wearers, rng):
-        sess = wearer_session(root, corpus, spk, rng, seconds)
+        sess = wearer_session(root, corpus, spk, rng, seconds, pitch_steps=pitch_steps)
         n = len(sess.y)
         p_w = _active_power(sess.y, sess.labels)
         pools = _pools(root, partition, (corpus, spk), other_corpora)
@@ -194,6 +229,9 @@ def build_scenes(root: Path, partition, n_wearers: int, seed: int = 7,
             y = sess.y.astype(np.float32).copy()
             if room.talkers != "none":
                 b = background(n, crng, pools, room.talkers == "intermittent", cache)
+                if room.reverb > 0:
+                    h = room_response(room.reverb, crng)
+                    b = _fft_convolve(b, h)[:n]
                 y = y + _scale_to(b, _active_power(b), p_w, room.talkers_db)
             z = vt.pink(n, crng) if room.noise == "pink" else vt.white(n, crng)
             y = y + _scale_to(z, _active_power(z), p_w, room.noise_db)

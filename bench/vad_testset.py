@@ -107,12 +107,15 @@ def _padded(y: np.ndarray) -> np.ndarray:
 
 
 def build_session(files: list[Path], rng: np.random.Generator,
-                  gap_range: tuple[float, float] = (0.2, 3.0), lead: float = 1.0) -> Session:
+                  gap_range: tuple[float, float] = (0.2, 3.0), lead: float = 1.0,
+                  transform=None) -> Session:
     """Concatenate files with random silences; labels per file from its clean energy
-    (:func:`energy_labels`)."""
+    (:func:`energy_labels`), after ``transform`` (a function of one file's samples),
+    if given."""
     ys, labs = [np.zeros(int(lead * 50) * FRAME, np.float32)], [np.zeros(int(lead * 50), bool)]
     for f in files:
-        y = _padded(audio.load(f))
+        y = audio.load(f)
+        y = _padded(transform(y) if transform is not None else y)
         ys.append(y)
         labs.append(energy_labels(y))
         g = int(round(rng.uniform(*gap_range) * 50))
