@@ -127,6 +127,16 @@ def test_decisions_do_not_depend_on_gain(playroom, gain_db):
     assert np.array_equal(Listener().decide(y * np.float32(10 ** (gain_db / 20))), ref)
 
 
+def test_a_dc_offset_moves_no_decision_after_the_start(playroom):
+    # cheap recorders add an offset; only the step from the zero padding before the
+    # first sample (the first 80 ms) may move a decision
+    y, _ = playroom
+    y = y[:16000 * 30]
+    ref = Listener().decide(y)
+    moved = Listener().decide(y + np.float32(0.02 * np.abs(y).max()))
+    assert np.array_equal(moved[4:], ref[4:])
+
+
 def test_stream_equals_batch_for_any_chunking(playroom):
     y, _ = playroom
     y = y[:16000 * 25]

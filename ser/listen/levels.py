@@ -54,13 +54,18 @@ _CLIP = 60.0
 
 
 def frame_energy(y: np.ndarray) -> np.ndarray:
-    """Mean square per 20 ms frame (the VAD's framing; the last frame zero-padded)."""
+    """Power per 20 ms frame about the frame's own mean (the VAD's framing; the last
+    frame zero-padded): a DC offset, which cheap recorders add and no voice makes,
+    moves no level."""
     y = np.asarray(y, np.float32)
     n = len(y) // FRAME
     x = y[:n * FRAME].reshape(n, FRAME)
+    x = x - x.mean(axis=1, dtype=np.float64, keepdims=True).astype(np.float32)
     e = np.einsum("ij,ij->i", x, x).astype(np.float64)  # no float64 copy of the signal
     if len(y) > n * FRAME:
-        rest = y[n * FRAME:].astype(np.float64)
+        rest = np.zeros(FRAME)
+        rest[:len(y) - n * FRAME] = y[n * FRAME:]
+        rest -= rest.mean()
         e = np.append(e, rest @ rest)
     return e / FRAME
 
