@@ -142,6 +142,19 @@ def crosstalk_scores(scenes, listener: Listener) -> tuple[float, float, int]:
     return right / max(1, total), own / max(1, kept), total
 
 
+def decisions(method: str, y: np.ndarray, listener: Listener, anyone: Listener) -> np.ndarray:
+    """One method's frame decisions: listener, gmm-vad, 2-gauss, silero or webrtcN."""
+    if method == "listener":
+        return listener.decide(y)
+    if method == "gmm-vad":
+        return anyone.decide(y)
+    if method == "2-gauss":
+        return two_gaussian(y)
+    if method == "silero":
+        return silero_frames(y)
+    return webrtc_frames(y, int(method[-1]))
+
+
 def robustness_scenes(n_wearers: int, seconds: float) -> list[pr.Scene]:
     """Rooms the goals do not cover, for the first ``n_wearers`` REPORT wearers: the
     background talkers heard through a reverberant room (RT60 0.5 s, the wearer's
@@ -165,16 +178,7 @@ def robust_table(listener: Listener, anyone: Listener, methods: list[str], n_wea
     scores = defaultdict(list)
     for sc in scenes:
         for m in methods:
-            if m == "listener":
-                d = listener.decide(sc.y)
-            elif m == "gmm-vad":
-                d = anyone.decide(sc.y)
-            elif m == "2-gauss":
-                d = two_gaussian(sc.y)
-            elif m == "silero":
-                d = silero_frames(sc.y)
-            else:
-                d = webrtc_frames(sc.y, webrtc_mode)
+            d = decisions(m if m != "webrtc" else f"webrtc{webrtc_mode}", sc.y, listener, anyone)
             scores[sc.name, m].append((frame_f1(d, sc.labels), utterance_f1(d, sc.labels)))
     print(f"\nrobustness (no goals; {n_wearers} REPORT wearers): frame F1 / utterance F1")
     head = f"{'condition':27s} | " + " | ".join(f"{m:>11s}" for m in methods)
@@ -237,16 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     band = defaultdict(list)  # (condition, kind) -> [(utt 16k, utt copy)]
     for sc in scenes:
         for m in methods:
-            if m == "listener":
-                d = listener.decide(sc.y)
-            elif m == "gmm-vad":
-                d = anyone.decide(sc.y)
-            elif m == "2-gauss":
-                d = two_gaussian(sc.y)
-            elif m == "silero":
-                d = silero_frames(sc.y)
-            else:
-                d = webrtc_frames(sc.y, int(m[-1]))
+            d = decisions(m, sc.y, listener, anyone)
             scores[sc.name, m].append((frame_f1(d, sc.labels), utterance_f1(d, sc.labels)))
             if m == "listener":
                 base = d
