@@ -23,7 +23,8 @@ learns how to weigh them:
   the VAD on), and the VAD's decision itself.
 
 Every descriptor is a difference of levels in dB or a share, so a gain
-change shifts nothing (up to float rounding).  **Look-ahead: 10 frames
+change shifts nothing (up to float rounding), and a level is the frame's
+power about its own mean, so a DC offset shifts nothing either.  **Look-ahead: 10 frames
 (200 ms) of audio** past the frame.  :class:`LevelStream` computes them
 online with exact running minima and fixed once-per-second updates, so a
 stream gives the same rows however it is chunked; :func:`descriptors` is
