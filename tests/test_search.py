@@ -194,15 +194,16 @@ def _sequential_first_plan(monkeypatch, task):
     """Make the first search return a known-bad plan: solo a, then solo b (makespan 6.001)."""
     from planner.search import search as S
 
-    def bad_first(self, root, deadline, max_plateau=3000, fallback=True):
+    def bad_first(self, root, deadline, max_plateau=3000, fallback=True, rng=None):
         node = root
         for x in ("a", "b"):
             node = self.apply(node, ("start", task.action_index[("solo", (x,))].index, 3.0))
             node = self.apply(node, ("end",))
         assert self.is_goal(node)
         return node
+        yield  # a search generator, as ehc_steps (ehc drains it)
 
-    monkeypatch.setattr(S.Searcher, "ehc", bad_first)
+    monkeypatch.setattr(S.Searcher, "ehc_steps", bad_first)
 
 
 def test_anytime_improves_a_known_bad_first_plan(monkeypatch):
@@ -551,12 +552,14 @@ def test_sequential_search_takes_over_when_the_temporal_one_fails(monkeypatch):
     from planner.search import search as S
 
     task = _task(LOCK, LOCK_PROBLEM)
-    real = S.Searcher.ehc
+    real = S.Searcher.ehc_steps
 
-    def temporal_fails(self, root, deadline, **kw):
-        return real(self, root, deadline, **kw) if self.sequential else None
+    def temporal_fails(self, root, deadline, *args, **kw):
+        if not self.sequential:
+            return None
+        return (yield from real(self, root, deadline, *args, **kw))
 
-    monkeypatch.setattr(S.Searcher, "ehc", temporal_fails)
+    monkeypatch.setattr(S.Searcher, "ehc_steps", temporal_fails)
     p = plan(task, time_limit=5)
     assert p.stats["first_search"] == "sequential"
     assert _valid(task, p) is None
@@ -601,7 +604,7 @@ def test_searches_stop_at_the_deadline_inside_a_wide_expansion(monkeypatch, pddl
         h0 = one.evaluate(root)
         start = S._time.monotonic()
         no_better = (float("-inf"),) + h0[1:]  # no child ever beats it: the climb tries them all
-        assert one._climb(root, no_better, start + 3, False, 10**6) is None
+        assert S.drain(one._climb(root, no_better, start + 3, False, 10**6)) is None
         assert one.evaluated <= 4  # not every child of the root
         one.evaluated = 0
         assert one.eager(root, S._time.monotonic() + 3) == (None, False)
@@ -703,7 +706,7 @@ def test_the_climb_expands_a_plateau_layer_in_the_order_of_h_ff():
     searcher = S.Searcher(task)
     searcher.evaluate = stub
     root = S._root(task, None)[0]
-    child, h = searcher._climb(root, stub(root), time.monotonic() + 600, False, 1000)
+    child, h = S.drain(searcher._climb(root, stub(root), time.monotonic() + 600, False, 1000))
     assert sorted(on[p] for p in child.atoms) == ["s0", "s2"] and h[0] == 4
 
 
@@ -761,8 +764,44 @@ def test_the_climb_tries_a_numeric_repair_the_relaxed_plan_leaves_out(monkeypatc
 
     searcher.evaluate = evaluate
     root = S._root(task, None)[0]
-    step = searcher._climb(root, (5.0, 0.0, go, False, list(go)), time.monotonic() + 60, True, 1000)
+    step = S.drain(searcher._climb(root, (5.0, 0.0, go, False, list(go)), time.monotonic() + 60, True, 1000))
     assert step is not None and step[1][0] == 4.0
     assert task.actions[step[0].step[1]].name == "comfort" and step[0].parent is root
     # the helpful move, the repairs in order (move home->boxw is neither: never tried)
     assert tried == ["move home w1", "move home home", "comfort"]
+
+
+def test_the_portfolio_interleaves_strategies_by_evaluations():
+    """A strategy stuck on a plateau (it never returns) costs the others a fixed share of the
+    turns, not the whole search: the second one's goal is found, after the first strategy's
+    share of evaluations per turn (not before, not all of them); one that gives up (None)
+    leaves its turns to the others; a strategy that finds nothing in time gives (None, None)."""
+    from planner.search import search as S
+
+    log = []
+
+    def stuck():
+        while True:
+            log.append("stuck")
+            yield
+
+    def finds(n, goal):
+        for _ in range(n):
+            log.append("finds")
+            yield
+        return goal
+
+    def gives_up():
+        log.append("gives up")
+        return None
+        yield
+
+    won = S.portfolio([stuck(), gives_up(), finds(3 * S.SLICE, "goal")], S._time.monotonic() + 60, [2, 1, 1])
+    assert won == (2, "goal")
+    # turns: stuck 2 slices, gives up (once), finds 1 slice; stuck and finds twice more; the
+    # goal comes with finds' next() after its last yield, in a fourth turn
+    assert log.count("gives up") == 1 and log.count("finds") == 3 * S.SLICE
+    assert log.count("stuck") == 3 * 2 * S.SLICE + 2 * S.SLICE
+    assert log[:2 * S.SLICE] == ["stuck"] * (2 * S.SLICE)
+    assert S.portfolio([stuck(), gives_up()], S._time.monotonic() - 1) == (None, None)
+    assert S.portfolio([gives_up(), gives_up()], S._time.monotonic() + 600) == (None, None)

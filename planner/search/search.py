@@ -83,6 +83,44 @@ def _next_queue(queues: tuple[list, list], boost: int, turn: int) -> tuple[int, 
     return use, max(0, boost - 1), turn
 
 
+def drain(steps):
+    """Run a search generator (``*_steps``) to its end; its return value."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value
+
+
+#: evaluations a strategy of ``portfolio`` makes before the next one takes its turn
+SLICE = 16
+
+
+def portfolio(strategies, deadline: float, share=None):
+    """Interleave search generators (each yields after an evaluation and returns a goal node
+    or None): in turn, strategy ``i`` makes ``share[i]`` x ``SLICE`` evaluations (default
+    one share each), so that a strategy stuck on a plateau costs the others a fixed
+    fraction of the work, not all of it. The turns count evaluations, not seconds: which
+    strategy wins, and the counts, repeat from run to run. Returns (index, goal) of the
+    first goal found, or (None, None) once every strategy gave up or ``deadline`` passed."""
+    share = share or [1] * len(strategies)
+    live = list(range(len(strategies)))
+    try:
+        while live and _time.monotonic() <= deadline:
+            for i in list(live):
+                try:
+                    for _ in range(share[i] * SLICE):
+                        next(strategies[i])
+                except StopIteration as stop:
+                    if stop.value is not None:
+                        return i, stop.value
+                    live.remove(i)
+        return None, None
+    finally:
+        for g in strategies:
+            g.close()
+
+
 class Searcher:
     """Search machinery shared by the first-plan and the improving searches."""
 
@@ -345,20 +383,27 @@ class Searcher:
         (``fallback``), or gives up (None). ``rng``: successors in a random order instead of
         the relaxed plan's (a restart that finds another plan).
         """
+        return drain(self.ehc_steps(root, deadline, max_plateau, fallback, rng))
+
+    def ehc_steps(self, root: Node, deadline: float, max_plateau: int = 3000, fallback: bool = True,
+                  rng: random.Random | None = None):
+        """``ehc`` as a generator that yields after each evaluation (for ``portfolio``); its
+        return value is ehc's."""
         node, h = root, self.evaluate(root)
+        yield
         if h[0] == INF:
             return None
         while not self.is_goal(node):
             step = None
             for helpful_only in (True, False):
-                step = self._climb(node, h, deadline, helpful_only,
-                                   max_plateau // 3 if helpful_only else max_plateau, rng)
+                step = yield from self._climb(node, h, deadline, helpful_only,
+                                              max_plateau // 3 if helpful_only else max_plateau, rng)
                 if step is not None:
                     break
             if step is None:  # a wide plateau: best-first search from here, then from the root
                 if not fallback:
                     return None
-                goal, _ = self.eager(node, deadline)
+                goal, _ = yield from self.eager_steps(node, deadline)
                 return goal
             node, h = step
         return node
@@ -389,6 +434,7 @@ class Searcher:
                     if self.is_goal(child):
                         return child, (0, 0.0, (), False, [])
                     hc = self.evaluate(child)
+                    yield
                     if hc[0] == INF:
                         continue
                     if hc[0] < h0[0]:
@@ -405,7 +451,7 @@ class Searcher:
                 # not name (the social action that lifts a threatened child's pleasure) are
                 # tried from its first layers before it goes deeper, once
                 for node in early:
-                    step = self._better_child(node, h0, seen, deadline)
+                    step = yield from self._better_child(node, h0, seen, deadline)
                     if step is not None:
                         return step
                 early, early_done = [], True
@@ -440,6 +486,7 @@ class Searcher:
             if self.is_goal(child):
                 return child, (0, 0.0, (), False, [])
             hc = self.evaluate(child)
+            yield
             if hc[0] < h0[0]:
                 return child, hc
         return None
@@ -450,6 +497,10 @@ class Searcher:
         Ranked by h_FF, then the critical-path time estimate; pruned where time + estimate >= bound.
         Returns (goal node or None, exhausted flag).
         """
+        return drain(self.eager_steps(root, deadline, bound))
+
+    def eager_steps(self, root: Node, deadline: float, bound: float = INF):
+        """``eager`` as a generator that yields after each evaluation; returns eager's pair."""
         counter = itertools.count()
         queues: tuple[list, list] = ([], [])
         h0 = self.evaluate(root)
@@ -485,6 +536,7 @@ class Searcher:
                 if self.is_goal(child):
                     return child, False
                 hc = self.evaluate(child)
+                yield
                 if hc[0] == INF or child.time + hc[1] >= bound - TOLERANCE:
                     continue
                 if hc[0] < best_h:
@@ -552,6 +604,11 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
     driverlog's plateaus EHC's own fallback does better: it is tried first).
     Returns (goal node or None, exhausted flag).
     """
+    return drain(lazy_gbfs_steps(searcher, root, deadline))
+
+
+def lazy_gbfs_steps(searcher: Searcher, root: Node, deadline: float):
+    """``lazy_gbfs`` as a generator that yields after each evaluation; returns its pair."""
     counter = itertools.count()
     queues: tuple[list, list] = ([], [])
     closed: set = set()
@@ -575,7 +632,11 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
         closed.add(k)
         if searcher.is_goal(node):
             return node, False
-        h = searcher.evaluate(node) if op is not None else h0
+        if op is not None:
+            h = searcher.evaluate(node)
+            yield
+        else:
+            h = h0
         if h[0] == INF:
             continue
         searcher.expanded += 1
@@ -588,6 +649,12 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
             if child_op[0] in ("end", "til") or child_op[1] in preferred:
                 heapq.heappush(queues[0], entry)
     return None, True
+
+
+def _goal_of(steps):
+    """A search generator that returns (goal, exhausted) as one that returns the goal."""
+    goal, _ = yield from steps
+    return goal
 
 
 def _snap(task: Task, i: int, kind: str):
@@ -780,16 +847,16 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     # the temporal search first (it overlaps actions as it goes); on a temporally simple task
     # it gets a tenth of the time, then one action at a time, compressed afterwards
     simple = sequential_first(task)
-    goal, exhausted, how = searcher.ehc(root, t0 + time_limit * (0.1 if simple else 1.0)), False, "temporal"
-    if goal is None and simple:
+    exhausted, how = False, "temporal"
+    if simple:  # temporal EHC, sequential EHC and sequential lazy GBFS, interleaved
         one = Searcher(task, sequential=True, heuristic=searcher.h)
-        until = t0 + 0.95 * time_limit
-        goal = one.ehc(root, until)  # on a plateau: eager from there, then lazy from the root
-        if goal is None:
-            goal, _ = lazy_gbfs(one, root, until)
+        won, goal = portfolio([searcher.ehc_steps(root, deadline), one.ehc_steps(root, deadline),
+                               _goal_of(lazy_gbfs_steps(one, root, deadline))], t0 + 0.95 * time_limit)
         for k in ("expanded", "evaluated", "generated"):
             setattr(searcher, k, getattr(searcher, k) + getattr(one, k))
-        how = "sequential" if goal is not None else "temporal"
+        how = "sequential" if won else "temporal"
+    else:
+        goal = searcher.ehc(root, deadline)
     if goal is None:
         goal, exhausted = searcher.eager(root, deadline)
     if goal is None and not best:
