@@ -96,10 +96,11 @@ def test_happenings_of_instantaneous_and_durative_steps():
 
 
 def test_search_statistics_of_a_fixed_problem_are_reproducible():
-    # the search is deterministic: the same problem costs the same nodes every time
+    # the search is deterministic: the same problem costs the same nodes every time (the
+    # sequential climb: one node per action; the temporal EHC took 19, a start and an end each)
     first = plan(_task(), time_limit=10).stats
     assert {k: first[k] for k in ("makespan", "expanded", "evaluated", "generated", "steps")} == {
-        "makespan": 85.006, "expanded": 19, "evaluated": 19, "generated": 19, "steps": 7}
+        "makespan": 85.006, "expanded": 10, "evaluated": 10, "generated": 10, "steps": 7}
     again = plan(_task(), time_limit=10).stats
     assert {k: again[k] for k in ("expanded", "evaluated", "generated")} == {
         k: first[k] for k in ("expanded", "evaluated", "generated")}

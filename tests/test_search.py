@@ -523,6 +523,34 @@ def test_which_tasks_are_searched_one_action_at_a_time_first():
     assert not sequential_first(_task(WINDOW, WINDOW_PROBLEM))
 
 
+def test_free_durations_alone_make_the_sequential_climb_go_first(monkeypatch):
+    """comfort's free duration is all that keeps _task() from being temporally simple: its
+    first plan comes from the sequential EHC alone; when that climb gives up on a plateau,
+    the temporal EHC and the sequential lazy GBFS (interleaved) still find one. A task that
+    needs concurrency (WINDOW) or is simple (LOCK) is not of this kind."""
+    from planner.search import search as S
+
+    task = _task()
+    assert S.sequential_climb_first(task) and S.sequential_first(task, free=True)
+    assert not S.sequential_climb_first(_task(LOCK, LOCK_PROBLEM))
+    assert not S.sequential_climb_first(_task(WINDOW, WINDOW_PROBLEM))
+    p = plan(task, time_limit=10)
+    assert p.stats["first_search"] == "sequential" and _valid(task, p) is None
+    calls = []
+    real = S.Searcher.ehc_steps
+
+    def climb_gives_up(self, root, deadline, max_plateau=3000, fallback=True, rng=None):
+        calls.append((self.sequential, fallback))
+        if self.sequential:
+            return None
+        return (yield from real(self, root, deadline, max_plateau, fallback, rng))
+
+    monkeypatch.setattr(S.Searcher, "ehc_steps", climb_gives_up)
+    q = plan(task, time_limit=10)
+    assert calls[:2] == [(True, False), (False, True)]  # the climb alone, then the portfolio
+    assert _valid(task, q) is None
+
+
 def test_sequential_search_runs_one_action_at_a_time_and_the_plan_is_compressed():
     from planner.search.search import Searcher, _finish_seq, _root, lazy_gbfs
 
