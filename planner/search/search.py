@@ -7,7 +7,9 @@ advance to the next pending end. Every happening is checked when it is made: its
 conditions, the invariants of everything running, and EPSILON separation from
 interfering happenings. The first plan comes from enforced hill-climbing on the
 relaxed-plan heuristic (helpful actions first), falling back to greedy best-first
-search with a preferred-operator queue; then, until the time limit, greedy
+search with a preferred-operator queue (on a task that needs no concurrency, a
+sequential EHC and lazy GBFS, one action at a time, take part: ``plan`` and
+``portfolio``); then, until the time limit, greedy
 searches bounded by the last plan's end find plans that end earlier. Plans are
 compressed to earliest start times before they are compared.
 """
