@@ -833,3 +833,33 @@ def test_the_portfolio_interleaves_strategies_by_evaluations():
     assert log[:2 * S.SLICE] == ["stuck"] * (2 * S.SLICE)
     assert S.portfolio([stuck(), gives_up()], S._time.monotonic() - 1) == (None, None)
     assert S.portfolio([gives_up(), gives_up()], S._time.monotonic() + 600) == (None, None)
+
+
+GROW = """(define (domain grow) (:requirements :durative-actions :fluents)
+ (:predicates (ready) (done)) (:functions (len))
+ (:durative-action stretch :parameters () :duration (= ?duration 2)
+  :condition (at start (not (ready))) :effect (and (at end (ready)) (at end (increase (len) 3))))
+ (:durative-action work :parameters () :duration (= ?duration (len))
+  :condition (at start (ready)) :effect (at end (done))))"""
+GROW_PROBLEM = "(define (problem p) (:domain grow) (:init (= (len) 1)) (:goal (done)))"
+
+
+def test_a_duration_a_fluent_sets_is_read_from_the_state_each_time():
+    """Constant durations are computed once per action; one that reads a fluent (work's
+    (len), which stretch lengthens) is not: 1 at the start, 4 after stretch, and the
+    plan's work lasts 4."""
+    from planner.search.search import Searcher
+
+    task = _task(GROW, GROW_PROBLEM)
+    s = Searcher(task)
+    stretch, work = (task.action_index[(n, ())] for n in ("stretch", "work"))
+    f = task.fluent_index[("len",)]
+    for _ in range(2):
+        assert s.durations(stretch, task.init_values) == [2.0]
+    assert s.durations(work, task.init_values) == [1.0]
+    values = list(task.init_values)
+    values[f] = 4.0
+    assert s.durations(work, tuple(values)) == [4.0]
+    p = plan(task, time_limit=5)
+    assert [(st.name, st.duration) for st in p.steps] == [("stretch", 2.0), ("work", 4.0)]
+    assert _valid(task, p) is None

@@ -175,6 +175,7 @@ class Searcher:
             if (s.num or e.num or a.rates) and not (s.conditional or e.conditional) and \
                     e.add <= s.delete and s.add <= e.delete and s.delete <= e.add and e.delete <= s.add:
                 self.repairs.add(a.index)
+        self._const_durations: dict[int, list[float]] = {}
         self.expanded = self.generated = self.evaluated = 0
 
     # ------------------------------------------------------------ successors
@@ -193,6 +194,19 @@ class Searcher:
                 yield a
 
     def durations(self, a, values) -> list[float]:
+        """The candidate durations of ``a`` started in ``values`` (at most six); computed once
+        for an action whose candidates no fluent can change (a constant duration, no
+        duration-dependent effect: every move of driverlog, zenotravel, satellite)."""
+        got = self._const_durations.get(a.index)
+        if got is not None:
+            return got
+        ds = self._durations(a, values)
+        if a.index not in self.dur_effects and not a.end_duration and \
+                not any(fluents_of(e, set()) for _, e in a.duration):
+            self._const_durations[a.index] = ds
+        return ds
+
+    def _durations(self, a, values) -> list[float]:
         lo, hi = self.task.duration_bounds(a, values)
         if not a.durative:
             return [0.0]
