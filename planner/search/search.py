@@ -7,7 +7,9 @@ advance to the next pending end. Every happening is checked when it is made: its
 conditions, the invariants of everything running, and EPSILON separation from
 interfering happenings. The first plan comes from enforced hill-climbing on the
 relaxed-plan heuristic (helpful actions first), falling back to greedy best-first
-search with a preferred-operator queue; then, until the time limit, greedy
+search with a preferred-operator queue (on a task that needs no concurrency, a
+sequential EHC and lazy GBFS, one action at a time, take part: ``plan`` and
+``portfolio``); then, until the time limit, greedy
 searches bounded by the last plan's end find plans that end earlier. Plans are
 compressed to earliest start times before they are compared.
 """
@@ -83,6 +85,44 @@ def _next_queue(queues: tuple[list, list], boost: int, turn: int) -> tuple[int, 
     return use, max(0, boost - 1), turn
 
 
+def drain(steps):
+    """Run a search generator (``*_steps``) to its end; its return value."""
+    while True:
+        try:
+            next(steps)
+        except StopIteration as stop:
+            return stop.value
+
+
+#: evaluations a strategy of ``portfolio`` makes before the next one takes its turn
+SLICE = 16
+
+
+def portfolio(strategies, deadline: float, share=None):
+    """Interleave search generators (each yields after an evaluation and returns a goal node
+    or None): in turn, strategy ``i`` makes ``share[i]`` x ``SLICE`` evaluations (default
+    one share each), so that a strategy stuck on a plateau costs the others a fixed
+    fraction of the work, not all of it. The turns count evaluations, not seconds: which
+    strategy wins, and the counts, repeat from run to run. Returns (index, goal) of the
+    first goal found, or (None, None) once every strategy gave up or ``deadline`` passed."""
+    share = share or [1] * len(strategies)
+    live = list(range(len(strategies)))
+    try:
+        while live and _time.monotonic() <= deadline:
+            for i in list(live):
+                try:
+                    for _ in range(share[i] * SLICE):
+                        next(strategies[i])
+                except StopIteration as stop:
+                    if stop.value is not None:
+                        return i, stop.value
+                    live.remove(i)
+        return None, None
+    finally:
+        for g in strategies:
+            g.close()
+
+
 class Searcher:
     """Search machinery shared by the first-plan and the improving searches."""
 
@@ -135,6 +175,7 @@ class Searcher:
             if (s.num or e.num or a.rates) and not (s.conditional or e.conditional) and \
                     e.add <= s.delete and s.add <= e.delete and s.delete <= e.add and e.delete <= s.add:
                 self.repairs.add(a.index)
+        self._const_durations: dict[int, list[float]] = {}
         self.expanded = self.generated = self.evaluated = 0
 
     # ------------------------------------------------------------ successors
@@ -153,6 +194,19 @@ class Searcher:
                 yield a
 
     def durations(self, a, values) -> list[float]:
+        """The candidate durations of ``a`` started in ``values`` (at most six); computed once
+        for an action whose candidates no fluent can change (a constant duration, no
+        duration-dependent effect: every move of driverlog, zenotravel, satellite)."""
+        got = self._const_durations.get(a.index)
+        if got is not None:
+            return got
+        ds = self._durations(a, values)
+        if a.index not in self.dur_effects and not a.end_duration and \
+                not any(fluents_of(e, set()) for _, e in a.duration):
+            self._const_durations[a.index] = ds
+        return ds
+
+    def _durations(self, a, values) -> list[float]:
         lo, hi = self.task.duration_bounds(a, values)
         if not a.durative:
             return [0.0]
@@ -210,7 +264,10 @@ class Searcher:
                 return
             for a in self.applicable(node):
                 if only is None or a.index in only:
-                    for d in self.durations(a, node.values):
+                    ds = self.durations(a, node.values)
+                    if only is not None and len(ds) > 2:  # as below
+                        ds = [ds[1], ds[-1]]
+                    for d in ds:
                         yield ("seq", a.index, d)
             return
         last = node.step
@@ -345,20 +402,27 @@ class Searcher:
         (``fallback``), or gives up (None). ``rng``: successors in a random order instead of
         the relaxed plan's (a restart that finds another plan).
         """
+        return drain(self.ehc_steps(root, deadline, max_plateau, fallback, rng))
+
+    def ehc_steps(self, root: Node, deadline: float, max_plateau: int = 3000, fallback: bool = True,
+                  rng: random.Random | None = None):
+        """``ehc`` as a generator that yields after each evaluation (for ``portfolio``); its
+        return value is ehc's."""
         node, h = root, self.evaluate(root)
+        yield
         if h[0] == INF:
             return None
         while not self.is_goal(node):
             step = None
             for helpful_only in (True, False):
-                step = self._climb(node, h, deadline, helpful_only,
-                                   max_plateau // 3 if helpful_only else max_plateau, rng)
+                step = yield from self._climb(node, h, deadline, helpful_only,
+                                              max_plateau // 3 if helpful_only else max_plateau, rng)
                 if step is not None:
                     break
             if step is None:  # a wide plateau: best-first search from here, then from the root
                 if not fallback:
                     return None
-                goal, _ = self.eager(node, deadline)
+                goal, _ = yield from self.eager_steps(node, deadline)
                 return goal
             node, h = step
         return node
@@ -389,6 +453,7 @@ class Searcher:
                     if self.is_goal(child):
                         return child, (0, 0.0, (), False, [])
                     hc = self.evaluate(child)
+                    yield
                     if hc[0] == INF:
                         continue
                     if hc[0] < h0[0]:
@@ -405,7 +470,7 @@ class Searcher:
                 # not name (the social action that lifts a threatened child's pleasure) are
                 # tried from its first layers before it goes deeper, once
                 for node in early:
-                    step = self._better_child(node, h0, seen, deadline)
+                    step = yield from self._better_child(node, h0, seen, deadline)
                     if step is not None:
                         return step
                 early, early_done = [], True
@@ -440,6 +505,7 @@ class Searcher:
             if self.is_goal(child):
                 return child, (0, 0.0, (), False, [])
             hc = self.evaluate(child)
+            yield
             if hc[0] < h0[0]:
                 return child, hc
         return None
@@ -450,6 +516,10 @@ class Searcher:
         Ranked by h_FF, then the critical-path time estimate; pruned where time + estimate >= bound.
         Returns (goal node or None, exhausted flag).
         """
+        return drain(self.eager_steps(root, deadline, bound))
+
+    def eager_steps(self, root: Node, deadline: float, bound: float = INF):
+        """``eager`` as a generator that yields after each evaluation; returns eager's pair."""
         counter = itertools.count()
         queues: tuple[list, list] = ([], [])
         h0 = self.evaluate(root)
@@ -485,6 +555,7 @@ class Searcher:
                 if self.is_goal(child):
                     return child, False
                 hc = self.evaluate(child)
+                yield
                 if hc[0] == INF or child.time + hc[1] >= bound - TOLERANCE:
                     continue
                 if hc[0] < best_h:
@@ -520,26 +591,36 @@ def _restarts(task, searcher, root, fixed, deadline, patient, offer, improve, be
     return n
 
 
-def sequential_first(task: Task) -> bool:
+def sequential_first(task: Task, free: bool = False) -> bool:
     """Whether the first plan is worth seeking with one action at a time (then compressed).
 
     Temporally simple tasks need no concurrency: each action's start and end may happen
     back to back. Signs that one may need it: timed literals, continuous change, an action
     that gives at its start what it takes back at its end (or writes a fluent at both ends),
-    a free duration (the search would choose among several). The test only picks the order
-    of the searches: a sequential search that finds nothing hands over to the temporal one.
+    a free duration (the search would choose among several; ``free``: allowed, as
+    ``sequential_climb_first`` asks). The test only picks the order of the searches: a
+    sequential search that finds nothing hands over to the temporal one.
     """
     if task.tils or task.continuous:
         return False
     for a in task.actions:
         if not a.durative:
             continue
-        if a.end_duration or not any(op == "=" for op, _ in a.duration):
+        if a.end_duration or not (free or any(op == "=" for op, _ in a.duration)):
             return False
         s, e = a.start.effect, a.end.effect
         if s.add & e.delete or {f for _, f, _ in s.num} & {f for _, f, _ in e.num}:
             return False
     return True
+
+
+def sequential_climb_first(task: Task) -> bool:
+    """A task that would be temporally simple but for its free durations (the paper's
+    squirrel domain): the sequential EHC climbs first, alone (one evaluation per action
+    where the temporal search needs one for its start and one for its end: 2531-3925
+    evaluations against 3548-6023 on squirrel 12 x 5 seeds 1-7); a plateau it cannot
+    climb hands over to the temporal EHC and the sequential lazy GBFS, interleaved."""
+    return not sequential_first(task) and sequential_first(task, free=True)
 
 
 def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
@@ -552,6 +633,11 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
     driverlog's plateaus EHC's own fallback does better: it is tried first).
     Returns (goal node or None, exhausted flag).
     """
+    return drain(lazy_gbfs_steps(searcher, root, deadline))
+
+
+def lazy_gbfs_steps(searcher: Searcher, root: Node, deadline: float):
+    """``lazy_gbfs`` as a generator that yields after each evaluation; returns its pair."""
     counter = itertools.count()
     queues: tuple[list, list] = ([], [])
     closed: set = set()
@@ -575,7 +661,11 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
         closed.add(k)
         if searcher.is_goal(node):
             return node, False
-        h = searcher.evaluate(node) if op is not None else h0
+        if op is not None:
+            h = searcher.evaluate(node)
+            yield
+        else:
+            h = h0
         if h[0] == INF:
             continue
         searcher.expanded += 1
@@ -588,6 +678,12 @@ def lazy_gbfs(searcher: Searcher, root: Node, deadline: float):
             if child_op[0] in ("end", "til") or child_op[1] in preferred:
                 heapq.heappush(queues[0], entry)
     return None, True
+
+
+def _goal_of(steps):
+    """A search generator that returns (goal, exhausted) as one that returns the goal."""
+    goal, _ = yield from steps
+    return goal
 
 
 def _snap(task: Task, i: int, kind: str):
@@ -780,16 +876,25 @@ def plan(task: Task, time_limit: float = 10.0, *, state: State | None = None, an
     # the temporal search first (it overlaps actions as it goes); on a temporally simple task
     # it gets a tenth of the time, then one action at a time, compressed afterwards
     simple = sequential_first(task)
-    goal, exhausted, how = searcher.ehc(root, t0 + time_limit * (0.1 if simple else 1.0)), False, "temporal"
-    if goal is None and simple:
+    exhausted, how = False, "temporal"
+    if simple:  # temporal EHC, sequential EHC and sequential lazy GBFS, interleaved
         one = Searcher(task, sequential=True, heuristic=searcher.h)
-        until = t0 + 0.95 * time_limit
-        goal = one.ehc(root, until)  # on a plateau: eager from there, then lazy from the root
-        if goal is None:
-            goal, _ = lazy_gbfs(one, root, until)
+        won, goal = portfolio([searcher.ehc_steps(root, deadline), one.ehc_steps(root, deadline),
+                               _goal_of(lazy_gbfs_steps(one, root, deadline))], t0 + 0.95 * time_limit)
         for k in ("expanded", "evaluated", "generated"):
             setattr(searcher, k, getattr(searcher, k) + getattr(one, k))
-        how = "sequential" if goal is not None else "temporal"
+        how = "sequential" if won else "temporal"
+    elif sequential_climb_first(task):
+        one = Searcher(task, sequential=True, heuristic=searcher.h)
+        goal, how = one.ehc(root, deadline, fallback=False), "sequential"
+        if goal is None:
+            won, goal = portfolio([searcher.ehc_steps(root, deadline),
+                                   _goal_of(lazy_gbfs_steps(one, root, deadline))], t0 + 0.95 * time_limit)
+            how = "sequential" if won else "temporal"
+        for k in ("expanded", "evaluated", "generated"):
+            setattr(searcher, k, getattr(searcher, k) + getattr(one, k))
+    else:
+        goal = searcher.ehc(root, deadline)
     if goal is None:
         goal, exhausted = searcher.eager(root, deadline)
     if goal is None and not best:
