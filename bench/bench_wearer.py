@@ -185,8 +185,8 @@ def robust_table(listener: Listener, anyone: Listener, methods: list[str], n_wea
     print(head)
     print("-" * len(head))
     for name in dict.fromkeys(sc.name for sc in scenes):
-        cells = [f"{np.mean(scores[name, m], axis=0)[0]:.3f}/"
-                 f"{np.mean(scores[name, m], axis=0)[1]:.3f}" for m in methods]
+        means = [np.mean(scores[name, m], axis=0) for m in methods]
+        cells = [f"{f:.3f}/{u:.3f}" for f, u in means]
         print(f"{name:27s} | " + " | ".join(cells))
 
 
